@@ -1,0 +1,106 @@
+"""Benchmarks that print numbers: ``marl-attn bench world``.
+
+Times, in one run and on one core: one raw TinyRenderer frame of the scene (52 x 39 by
+default); a full world step with all sensing on the fast path (kinematic drive, analytic
+camera); kinematic drive with the PyBullet renderer; dynamic drive with the PyBullet
+renderer. The robot is kept on its lane by a small lane keeper on the ground truth, so the
+camera sees the road and the obstacles as in training. The last line printed is one JSON
+object.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+MODES = {
+    "kinematic+analytic": {"physics.drive": "kinematic", "camera.renderer": "analytic"},
+    "kinematic+pybullet": {"physics.drive": "kinematic", "camera.renderer": "pybullet"},
+    "dynamic+pybullet": {"physics.drive": "dynamic", "camera.renderer": "pybullet"},
+}
+
+
+def _one_core() -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    if hasattr(os, "sched_setaffinity"):
+        cpus = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {cpus[-1]})
+
+
+def lane_keeper(world) -> int:
+    """A motor action that keeps a lane, moving over for an obstacle ahead (bench only)."""
+    truth = world.truth
+    lane = world.scenario.robot.start.lane
+    if truth.nearest_obstacle_gap < 0.35 and truth.nearest_obstacle_side in ("ahead", "left", "right"):
+        blocked = world.obstacles[truth.nearest_obstacle_index]
+        lane = 1 if blocked.lateral < 0 else 0
+    err = (truth.lateral - world.track.lane_offset(lane)) * 8.0 + truth.heading_error
+    if err > 0.25:
+        return 2  # right
+    if err < -0.25:
+        return 1  # left
+    return 0  # fast
+
+
+def _time_steps(world, steps: int) -> float:
+    world.reset()
+    for _ in range(20):  # warm up
+        world.step(lane_keeper(world))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        world.step(lane_keeper(world))
+    return (time.perf_counter() - t0) / steps
+
+
+def _tiny_frame_ms(world, frames: int = 200) -> float:
+    from marl_attn.world.camera import PyBulletRenderer
+
+    renderer = PyBulletRenderer(world.camera, world.client)
+    tr = world.track
+    poses = [tr.pose_at(tr.length * k / frames, tr.lane_offset(0)) for k in range(frames)]
+    renderer.frame(*poses[0])
+    t0 = time.perf_counter()
+    for x, y, yaw in poses:
+        renderer.frame(x, y, yaw)
+    return (time.perf_counter() - t0) / frames * 1e3
+
+
+def bench_world(scenario: str = "paper", steps: int = 2000) -> dict:
+    """Run the world benchmark, print a table and the JSON line, return the numbers."""
+    from marl_attn.scenario import load_scenario
+    from marl_attn.world.world import World
+
+    _one_core()
+    result: dict = {"scenario": scenario, "steps": steps, "modes": {}}
+    for mode, overrides in MODES.items():
+        sc = load_scenario(scenario, **overrides)
+        world = World(sc)
+        try:
+            if mode == "kinematic+analytic":
+                result["tiny_frame_ms"] = round(_tiny_frame_ms(world), 4)
+                result["camera"] = f"{sc.camera.width}x{sc.camera.height}"
+            n = steps if mode == "kinematic+analytic" else max(50, steps // 10)
+            sec = _time_steps(world, n)
+            result["modes"][mode] = {
+                "ms_per_step": round(sec * 1e3, 4),
+                "steps_per_s": round(1.0 / sec, 1),
+                "laps": round(world.truth.laps, 3),
+            }
+        finally:
+            world.close()
+    fast = result["modes"]["kinematic+analytic"]["ms_per_step"]
+    result["fast_step_over_tiny_frame"] = round(fast / result["tiny_frame_ms"], 4)
+    print(f"scenario {scenario}: one raw TinyRenderer frame {result['tiny_frame_ms']:.3f} ms")
+    for mode, r in result["modes"].items():
+        print(f"  {mode:20s} {r['ms_per_step']:8.3f} ms/step {r['steps_per_s']:9.1f} steps/s")
+    ratio = result["fast_step_over_tiny_frame"]
+    verdict = "meets" if ratio <= 0.1 else "MISSES"
+    print(f"  fast step / tiny frame = {ratio:.3f} ({verdict} the 0.1 target)")
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":  # pragma: no cover
+    bench_world()

@@ -1,0 +1,306 @@
+"""Scenario files: YAML -> a validated, frozen :class:`Scenario`.
+
+A scenario describes the road, the robot, its camera, the other robots (obstacles), the
+physics and the seed. Every field has a unit and a default; unknown keys are rejected.
+``load_scenario("paper")`` loads a bundled scenario by name, ``load_scenario(path)`` a file.
+Every problem in a file is reported as one line naming the file, the field path, what is
+wrong and the value given, collected in a :class:`ScenarioError`.
+
+The geometric checks (a self-intersecting road, a curve tighter than the robot can follow,
+an obstacle off the road or on top of the robot) live in :mod:`marl_attn.scenario_checks`.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
+
+# The E-puck body, used by the checks that compare the road with the robot (reference/epuck.md).
+ROBOT_RADIUS = 0.037  # [m] body collision cylinder
+WHEEL_RADIUS = 0.020  # [m]
+AXLE_LENGTH = 0.052  # [m] distance between the wheel centres
+MAX_WHEEL_SPEED = 6.28  # [rad/s] e-puck v1
+
+MOTOR_ACTIONS = ("fast", "left", "right", "medium", "slow")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; ``problems`` holds one line per problem."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+Point2 = tuple[float, float]
+WheelSpeeds = Annotated[
+    tuple[
+        Annotated[float, Field(ge=-MAX_WHEEL_SPEED, le=MAX_WHEEL_SPEED)],
+        Annotated[float, Field(ge=-MAX_WHEEL_SPEED, le=MAX_WHEEL_SPEED)],
+    ],
+    Field(description="[rad/s] (left wheel, right wheel), each within +-6.28"),
+]
+
+
+class Markers(_Model):
+    """Blue boundary markers beside the road (seen by the camera, left out of the state)."""
+
+    enabled: bool = Field(True, description="draw the markers")
+    spacing: float = Field(0.40, gt=0.0, description="[m] arc length between markers")
+    size: float = Field(0.03, gt=0.0, le=0.2, description="[m] side of the square marker")
+    gap: float = Field(
+        0.02, ge=0.0, description="[m] from the outer edge of the edge line to the marker"
+    )
+
+
+class Track(_Model):
+    """A closed two-lane road whose centre line is a smooth periodic spline through points."""
+
+    control_points: list[Point2] = Field(
+        ...,
+        min_length=4,
+        description="[m] (x, y) points the closed centre line passes through, in driving order",
+    )
+    lanes: Literal[2] = Field(2, description="number of lanes (the paper's road has two)")
+    lane_width: float = Field(0.11, gt=0.0, le=1.0, description="[m] width of one lane")
+    line_width: float = Field(
+        0.012, gt=0.0, le=0.05, description="[m] width of the white edge and centre lines"
+    )
+    centre_line: Literal["solid", "dashed"] = Field(
+        "dashed", description="the white line between the two lanes"
+    )
+    dash_length: float = Field(0.05, gt=0.0, description="[m] length of a centre-line dash")
+    dash_gap: float = Field(0.05, gt=0.0, description="[m] gap between centre-line dashes")
+    markers: Markers = Field(default_factory=Markers, description="blue boundary markers")
+    margin: float = Field(
+        1.0, ge=0.2, le=5.0, description="[m] grass around the road's bounding box"
+    )
+    resolution: float = Field(
+        0.0025, ge=0.0005, le=0.02, description="[m] cell size of the ground-class raster"
+    )
+
+    @property
+    def half_width(self) -> float:
+        """[m] from the centre line to the outer edge of an edge line."""
+        return self.lanes * self.lane_width / 2.0
+
+    @field_validator("control_points")
+    @classmethod
+    def _distinct(cls, pts: list[Point2]) -> list[Point2]:
+        for i in range(len(pts)):
+            a, b = pts[i], pts[(i + 1) % len(pts)]
+            if math.dist(a, b) < 1e-6:
+                raise ValueError(f"points {i} and {(i + 1) % len(pts)} coincide at {a}")
+        return pts
+
+    @model_validator(mode="after")
+    def _wide_enough(self) -> Track:
+        if self.lanes * self.lane_width < 2 * ROBOT_RADIUS:
+            raise ValueError(
+                f"lane_width {self.lane_width} m makes a road of "
+                f"{self.lanes * self.lane_width:.3f} m, narrower than the robot "
+                f"({2 * ROBOT_RADIUS:.3f} m); widen lane_width"
+            )
+        if self.lane_width < 2 * ROBOT_RADIUS:
+            raise ValueError(
+                f"lane_width {self.lane_width} m is narrower than the robot "
+                f"({2 * ROBOT_RADIUS:.3f} m); widen it to at least {2 * ROBOT_RADIUS:.3f} m"
+            )
+        if 3 * self.line_width >= self.lane_width:
+            raise ValueError(
+                f"line_width {self.line_width} m leaves no lane between the lines "
+                f"(lane_width {self.lane_width} m); make it under a third of lane_width"
+            )
+        return self
+
+
+class Start(_Model):
+    """The robot's start pose: on a lane's centre, heading along the road."""
+
+    arc_length: float = Field(0.0, ge=0.0, description="[m] along the centre line from point 0")
+    lane: int = Field(0, ge=0, description="0 is the right lane in the driving direction")
+    heading: float = Field(
+        0.0, ge=-math.pi, le=math.pi, description="[rad] added to the road's direction"
+    )
+
+
+class MotorActions(_Model):
+    """The five motor actions of the paper as wheel speeds (left, right)."""
+
+    fast: WheelSpeeds = (6.28, 6.28)
+    left: WheelSpeeds = (2.5, 5.5)
+    right: WheelSpeeds = (5.5, 2.5)
+    medium: WheelSpeeds = (4.2, 4.2)
+    slow: WheelSpeeds = (2.1, 2.1)
+
+    def as_list(self) -> list[tuple[float, float]]:
+        """Wheel speeds in the paper's order: fast, left, right, medium, slow."""
+        return [getattr(self, name) for name in MOTOR_ACTIONS]
+
+
+class Robot(_Model):
+    """The learning E-puck."""
+
+    start: Start = Field(default_factory=Start)
+    motor_actions: MotorActions = Field(default_factory=MotorActions)
+    ir_noise: bool = Field(True, description="Gaussian noise on the IR readings (Webots table)")
+    initial_action: Literal["fast", "left", "right", "medium", "slow"] = Field(
+        "medium", description="the motor action held before the first one is chosen"
+    )
+
+
+class Camera(_Model):
+    """The robot's colour camera and its six regions."""
+
+    width: int = Field(52, ge=6, le=640, description="[px] image width")
+    height: int = Field(39, ge=2, le=480, description="[px] image height")
+    fov: float = Field(
+        0.84, gt=0.05, lt=3.0, description="[rad] horizontal field of view (vertical from aspect)"
+    )
+    mount: tuple[float, float, float] = Field(
+        (0.037, 0.0, 0.028),
+        description="[m] lens position on the robot (x forward, y left, z up from the ground); "
+        "the Webots x = 0.03 lies inside the body, so the lens sits at the body's rim",
+    )
+    tilt: float = Field(
+        0.36, ge=-0.5, le=1.5, description="[rad] downward tilt of the optical axis"
+    )
+    near_far_row: int = Field(
+        9,
+        ge=1,
+        description="[px] rows 0 .. near_far_row-1 (top) are the far regions, the rest near",
+    )
+    near_clip: float = Field(0.0055, gt=0.0, description="[m] nearest distance rendered")
+    far_clip: float = Field(3.0, gt=0.1, description="[m] farthest distance rendered")
+    renderer: Literal["analytic", "pybullet"] = Field(
+        "analytic", description="analytic: numpy ray casting; pybullet: TinyRenderer"
+    )
+
+    @model_validator(mode="after")
+    def _rows(self) -> Camera:
+        if self.near_far_row >= self.height:
+            raise ValueError(
+                f"near_far_row {self.near_far_row} must be below the image height {self.height}; "
+                "lower near_far_row or raise height"
+            )
+        if self.width < 3:
+            raise ValueError(f"width {self.width} px cannot be split into three columns")
+        if self.near_clip >= self.far_clip:
+            raise ValueError(f"near_clip {self.near_clip} m is not before far_clip {self.far_clip}")
+        return self
+
+    @property
+    def vertical_fov(self) -> float:
+        """[rad] from the horizontal field of view and the aspect ratio."""
+        return 2.0 * math.atan(math.tan(self.fov / 2.0) * self.height / self.width)
+
+
+class Obstacle(_Model):
+    """A passive E-puck wearing a red bounding box, on a lane, static or moving along it."""
+
+    arc_length: float = Field(..., ge=0.0, description="[m] along the centre line from point 0")
+    lane: int = Field(0, ge=0, description="0 is the right lane in the driving direction")
+    offset: float = Field(0.0, description="[m] sideways from the lane centre, + to the left")
+    speed: float = Field(
+        0.0, ge=0.0, le=0.13, description="[m/s] along its lane in the driving direction"
+    )
+    box_half_size: float = Field(
+        0.07, ge=ROBOT_RADIUS, le=0.2, description="[m] half side of the red bounding box seen"
+    )
+    box_height: float = Field(0.05, gt=0.0, le=0.3, description="[m] height of the red box")
+
+
+class Physics(_Model):
+    """How the world advances."""
+
+    drive: Literal["kinematic", "dynamic"] = Field(
+        "kinematic",
+        description="kinematic: integrate the wheel kinematics and set the pose (fast); "
+        "dynamic: wheel joints under velocity control in the physics engine",
+    )
+    time_step: float = Field(1.0 / 240.0, gt=0.0, le=0.05, description="[s] physics step")
+    control_period: float = Field(
+        0.2, gt=0.0, le=2.0, description="[s] one motor action; a whole number of physics steps"
+    )
+
+    @model_validator(mode="after")
+    def _whole_steps(self) -> Physics:
+        n = self.control_period / self.time_step
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+            raise ValueError(
+                f"control_period {self.control_period} s is not a whole number of physics "
+                f"steps of {self.time_step:.6g} s ({n:.4f} steps); make it a multiple of time_step"
+            )
+        return self
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return round(self.control_period / self.time_step)
+
+
+class Scenario(_Model):
+    """A whole scenario: road, robot, camera, obstacles, physics and seed."""
+
+    name: str = Field("unnamed", description="a short name for reports")
+    description: str = Field("", description="free text")
+    seed: int = Field(0, ge=0, description="seed of every random stream of the world")
+    track: Track
+    robot: Robot = Field(default_factory=Robot)
+    camera: Camera = Field(default_factory=Camera)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=32)
+    physics: Physics = Field(default_factory=Physics)
+
+    @model_validator(mode="after")
+    def _lanes(self) -> Scenario:
+        if self.robot.start.lane >= self.track.lanes:
+            raise ValueError(
+                f"robot.start.lane {self.robot.start.lane} does not exist "
+                f"(the road has lanes 0..{self.track.lanes - 1})"
+            )
+        return self
+
+
+BUNDLED_PACKAGE = "marl_attn.scenarios"
+
+
+def bundled_dir() -> Traversable | Path:
+    """The directory of the bundled scenario files.
+
+    The installed package ``marl_attn.scenarios`` (read through :mod:`importlib.resources`, so
+    it works from a wheel); in a source tree, where that package is the repository's top-level
+    ``scenarios/`` directory (pyproject's package-dir) and cannot be imported, that directory.
+    """
+    try:
+        return resources.files(BUNDLED_PACKAGE)
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "scenarios"
+
+
+def bundled_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package (their file names without ``.yaml``)."""
+    root = bundled_dir()
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def load_scenario(path_or_name: str | Path = "paper", **overrides) -> Scenario:
+    """Load a scenario from a YAML file or by bundled name, validated and frozen.
+
+    ``overrides`` are dotted field paths, e.g. ``load_scenario("paper", **{"camera.renderer":
+    "pybullet"})``, applied before validation so they are checked like the file.
+    Raises :class:`ScenarioError` with one line per problem.
+    """
+    from marl_attn.scenario_io import load
+
+    return load(path_or_name, overrides)

@@ -1,0 +1,506 @@
+"""Reading scenario files: YAML -> a validated :class:`Scenario`, or one line per problem.
+
+``load(path_or_name, overrides)`` reads a file (or a bundled scenario by name), applies the
+dotted-path overrides, validates the data with the pydantic models of
+:mod:`marl_attn.scenario` and then runs the geometric checks of
+:mod:`marl_attn.scenario_checks`. Anything wrong raises :class:`ScenarioError` whose
+``problems`` hold every problem found, each on one line::
+
+    FILE:LINE: field.path: message (got VALUE)
+    scenarios/bad.yaml:14: track.lane_width: must be more than 0 m (got -0.1)
+    override: camera.renderer: must be one of 'analytic' or 'pybullet' (got 'opengl')
+
+A problem that comes from an override says ``override:`` where a file says ``FILE:LINE:``.
+Problems of the file itself (missing, unreadable, bad YAML, empty) say ``FILE:`` or
+``FILE:LINE:`` and what to do.
+
+Run ``python -m marl_attn.scenario_io FILE...`` to validate files, or
+``python -m marl_attn.scenario_io --schema scenarios/schema.json`` to regenerate the JSON
+Schema of the scenario files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Annotated, Any, NamedTuple, get_args, get_origin
+
+import yaml
+from pydantic import BaseModel, ValidationError
+from pydantic.fields import FieldInfo
+
+from marl_attn.scenario import Scenario, ScenarioError, bundled_dir, bundled_scenarios
+from marl_attn.scenario_checks import Problem, dotted, find_problems, format_problem, show
+
+Loc = tuple[str | int, ...]
+
+_ABSENT = object()
+_NAME = re.compile(r"[A-Za-z0-9_-]+")
+_MAX_DEPTH = 64  # YAML nesting followed when recording lines (aliases can make cycles)
+
+
+# -- public ------------------------------------------------------------------------------
+def load(path_or_name: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Read, override, validate and check a scenario; raise :class:`ScenarioError` if not usable.
+
+    ``path_or_name`` is an existing file, or the name of a bundled scenario (``"paper"``).
+    ``overrides`` maps dotted field paths (``"camera.renderer"``, ``"obstacles[0].speed"``
+    or ``"obstacles.0.speed"``) to values, set in the file's data before validation; a dict
+    value is merged into a section, any other value replaces the field.
+    """
+    name, text = _read(path_or_name)
+    data, source, problems = _parse(name, text)
+    override_locs, override_problems = _apply_overrides(data, overrides or {})
+    source = source._replace(overrides=tuple(override_locs))
+    problems += override_problems
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(problems + source.lines_for(_pydantic_problems(err))) from None
+    if problems:
+        raise ScenarioError(problems)
+    geometric = source.lines_for(_geometric_problems(scenario))
+    if geometric:
+        raise ScenarioError(geometric)
+    return scenario
+
+
+def validate_files(paths: list[str]) -> int:
+    """Print ``ok: FILE`` for every valid scenario, else its problem lines; 0 if all are valid.
+
+    Returns 2 if any file (or bundled name) has a problem, or if no file is given. Never
+    raises for a file's sake.
+    """
+    if not paths:
+        print("no scenario files given; name one or more .yaml files or bundled scenarios")
+        return 2
+    failed = 0
+    for path in paths:
+        try:
+            load(path, {})
+        except ScenarioError as err:
+            failed += 1
+            for line in err.problems:
+                print(line)
+        except Exception as err:  # a bug of ours, not the file's: still one line
+            failed += 1
+            print(f"{path}: could not be checked ({type(err).__name__}: {err}); please report")
+        else:
+            print(f"ok: {path}")
+    return 2 if failed else 0
+
+
+def schema_text() -> str:
+    """The JSON Schema of a scenario file: indent 2, sorted keys, a trailing newline."""
+    return json.dumps(Scenario.model_json_schema(), indent=2, sort_keys=True) + "\n"
+
+
+def write_schema(path: str | Path) -> None:
+    """Write :func:`schema_text` to ``path`` (the repository keeps it in scenarios/schema.json)."""
+    Path(path).write_text(schema_text(), encoding="utf-8")
+
+
+# -- reading -----------------------------------------------------------------------------
+def _read(path_or_name: str | Path) -> tuple[str, str]:
+    """(the name problem lines use for the file, its text)."""
+    name, target = _locate(path_or_name)
+    try:
+        return name, target.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ScenarioError(
+            [f"{name}: not a UTF-8 text file ({err.reason} at byte {err.start}); save it as UTF-8"]
+        ) from None
+    except OSError as err:
+        reason = err.strerror or str(err)
+        raise ScenarioError([f"{name}: cannot read the file ({reason})"]) from None
+
+
+def _locate(path_or_name: str | Path):
+    text = str(path_or_name)
+    path = Path(path_or_name)
+    if path.is_file():
+        return text, path
+    if path.is_dir():
+        raise ScenarioError([f"{text}: is a directory; give a scenario .yaml file"])
+    names = ", ".join(bundled_scenarios())
+    if isinstance(path_or_name, str) and _NAME.fullmatch(text):
+        resource = bundled_dir() / f"{text}.yaml"
+        if resource.is_file():
+            return str(resource), resource
+        raise ScenarioError(
+            [f"{text}: no such file, and no bundled scenario of that name (bundled: {names})"]
+        )
+    raise ScenarioError([f"{text}: no such file (or give a bundled scenario by name: {names})"])
+
+
+class _LineLoader(yaml.SafeLoader):
+    """A SafeLoader that records the line of every mapping key and list item by field path.
+
+    The document is composed first; the lines (1-based) are taken from the start marks of
+    the nodes, then the data is constructed as ``yaml.safe_load`` would.
+    """
+
+    def __init__(self, text: str):
+        super().__init__(text)
+        self.lines: dict[Loc, int] = {}
+        self.duplicates: list[tuple[Loc, int, int]] = []  # (loc, first line, repeated line)
+
+    def load_with_lines(self) -> Any:
+        node = self.get_single_node()
+        if node is None:
+            return None
+        self.lines[()] = node.start_mark.line + 1
+        self._record(node, (), 0)
+        return self.construct_document(node)
+
+    def _record(self, node: yaml.Node, loc: Loc, depth: int) -> None:
+        if depth > _MAX_DEPTH:
+            return
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[str, int] = {}
+            for key_node, value_node in node.value:
+                if not isinstance(key_node, yaml.ScalarNode) or key_node.value == "<<":
+                    continue  # merged keys keep the line of their section
+                key, line = key_node.value, key_node.start_mark.line + 1
+                if key in seen:
+                    self.duplicates.append(((*loc, key), seen[key], line))
+                seen[key] = line
+                self.lines[(*loc, key)] = line  # the last one is the one YAML keeps
+                self._record(value_node, (*loc, key), depth + 1)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, item in enumerate(node.value):
+                self.lines[(*loc, i)] = item.start_mark.line + 1
+                self._record(item, (*loc, i), depth + 1)
+
+
+class _Source(NamedTuple):
+    """Where problems are: the file's name, its lines by field path, the overridden paths."""
+
+    name: str
+    lines: dict[Loc, int]
+    overrides: tuple[Loc, ...] = ()
+
+    def line(self, loc: Loc) -> int:
+        """The line of a field, else of the nearest section holding it, else 1."""
+        for n in range(len(loc), -1, -1):
+            if loc[:n] in self.lines:
+                return self.lines[loc[:n]]
+        return 1
+
+    def where(self, loc: Loc) -> str:
+        if any(loc[: len(p)] == p for p in self.overrides):
+            return "override"
+        return f"{self.name}:{self.line(loc)}"
+
+    def lines_for(self, problems: list[Problem]) -> list[str]:
+        """``FILE:LINE: field.path: message (got VALUE)`` lines, file order, overrides last."""
+
+        def key(p: Problem):
+            where = self.where(p.loc)
+            return (where == "override", self.line(p.loc) if where != "override" else 0)
+
+        return [f"{self.where(p.loc)}: {p.line()}" for p in sorted(problems, key=key)]
+
+
+def _parse(name: str, text: str) -> tuple[dict, _Source, list[str]]:
+    """The file's data (a mapping), where its fields are, and its duplicate-key problems."""
+    loader = _LineLoader(text)
+    try:
+        data = loader.load_with_lines()
+    except yaml.YAMLError as err:
+        raise ScenarioError([_yaml_problem(name, err)]) from None
+    finally:
+        loader.dispose()
+    if data is None:
+        raise ScenarioError(
+            [f"{name}:1: the file is empty; a scenario needs at least track.control_points"]
+        )
+    if not isinstance(data, dict):
+        raise ScenarioError(
+            [
+                f"{name}:{loader.lines.get((), 1)}: the top level must be a mapping of sections "
+                f"(name, track, robot, camera, obstacles, physics), not a "
+                f"{_kind(data)} (got {show(data)})"
+            ]
+        )
+    source = _Source(name, loader.lines)
+    problems = [
+        f"{name}:{again}: {dotted(loc)}: duplicate key (also on line {first}); keep only one"
+        for loc, first, again in loader.duplicates
+    ]
+    return data, source, problems
+
+
+def _yaml_problem(name: str, err: yaml.YAMLError) -> str:
+    if isinstance(err, yaml.MarkedYAMLError) and (err.problem_mark or err.context_mark):
+        mark = err.problem_mark or err.context_mark
+        text = f"{name}:{mark.line + 1}: YAML syntax error: {err.problem or err.context}"
+        if err.problem and err.context and err.context_mark:
+            text += f" ({err.context}, line {err.context_mark.line + 1})"
+        return text + "; check the indentation, colons and brackets there"
+    return f"{name}: YAML error: {' '.join(str(err).split())}"
+
+
+def _kind(value: object) -> str:
+    return {list: "list", str: "text", int: "number", float: "number", bool: "boolean"}.get(
+        type(value), type(value).__name__
+    )
+
+
+# -- overrides ---------------------------------------------------------------------------
+_TOKEN = re.compile(r"([A-Za-z_]\w*|\d+)((?:\[\d+\])*)")
+
+
+def parse_path(text: str) -> Loc | None:
+    """``"obstacles[0].speed"`` or ``"obstacles.0.speed"`` -> ``("obstacles", 0, "speed")``."""
+    loc: list[str | int] = []
+    for token in text.split("."):
+        m = _TOKEN.fullmatch(token)
+        if m is None:
+            return None
+        head = m.group(1)
+        loc.append(int(head) if head.isdigit() else head)
+        loc += [int(i) for i in re.findall(r"\d+", m.group(2))]
+    return tuple(loc)
+
+
+def _apply_overrides(data: dict, overrides: dict[str, Any]) -> tuple[list[Loc], list[str]]:
+    """Set each override in ``data``; (the paths set, a line per override that cannot be)."""
+    locs, problems = [], []
+    for key, value in overrides.items():
+        loc = parse_path(str(key))
+        if loc is None:
+            problems.append(
+                f"override: {key}: not a dotted field path like camera.renderer or "
+                f"obstacles[0].speed (got {show(value)})"
+            )
+            continue
+        error = _set(data, loc, value)
+        if error is None:
+            locs.append(loc)
+        else:
+            problems.append(f"override: {format_problem(loc, error, value)}")
+    return locs, problems
+
+
+def _set(data: Any, loc: Loc, value: Any) -> str | None:
+    """Set ``value`` at ``loc`` in the nested data; the reason it cannot be, or None."""
+    node = data
+    for n, part in enumerate(loc):
+        last = n == len(loc) - 1
+        if isinstance(node, dict):
+            key = str(part)
+            if last:
+                old = node.get(key)
+                node[key] = _merged(old, value) if isinstance(old, dict) else value
+                return None
+            if node.get(key) is None:
+                if isinstance(loc[n + 1], int):
+                    return f"{dotted(loc[: n + 1])} is not in the file; add it there first"
+                node[key] = {}
+            node = node[key]
+        elif isinstance(node, list):
+            if not isinstance(part, int) or part >= len(node):
+                return (
+                    f"{dotted(loc[: n + 1])} does not exist ({dotted(loc[:n])} has "
+                    f"{len(node)} items); add it to the file first"
+                )
+            if last:
+                node[part] = value
+                return None
+            node = node[part]
+        else:
+            return f"{dotted(loc[:n])} is a value, not a section (got {show(node)})"
+    return None
+
+
+def _merged(old: dict, new: Any) -> Any:
+    if not isinstance(new, dict):
+        return new
+    out = dict(old)
+    for k, v in new.items():
+        out[k] = _merged(out[k], v) if isinstance(out.get(k), dict) else v
+    return out
+
+
+# -- pydantic errors -> problems ---------------------------------------------------------
+def _pydantic_problems(err: ValidationError) -> list[Problem]:
+    return [_problem(e) for e in err.errors(include_url=False)]
+
+
+def _problem(e: dict) -> Problem:
+    loc: Loc = tuple(e["loc"])
+    kind, given = e["type"], e.get("input", _ABSENT)
+    if kind in ("value_error", "assertion_error"):
+        message = re.sub(r"^(Value|Assertion) error, ", "", e["msg"])
+        if isinstance(given, dict):
+            return _attributed(loc, message, given)
+        return Problem(loc, message, given)
+    if kind == "extra_forbidden":
+        return Problem(loc, _unknown_key(loc), given)
+    if kind == "missing":
+        return Problem(loc, "missing; this field is required")
+    return Problem(loc, _message(kind, e.get("ctx") or {}, loc, e["msg"]), given)
+
+
+def _attributed(loc: Loc, message: str, given: dict) -> Problem:
+    """A model-level error: the validators of scenario.py start the message with the field."""
+    head = message.split(" ", 1)[0]
+    path = tuple(head.split("."))
+    if all(p.isidentifier() for p in path) and _field(loc + path) is not None:
+        value = _dig(given, path)
+        if value is not _ABSENT:
+            return Problem(loc + path, message, value)
+        return Problem(loc + path, message)
+    return Problem(loc, message)
+
+
+def _dig(data: Any, path: tuple[str, ...]) -> Any:
+    for part in path:
+        if not isinstance(data, dict) or part not in data:
+            return _ABSENT
+        data = data[part]
+    return data
+
+
+_BOUNDS = {
+    "greater_than": ("more than", "gt"),
+    "greater_than_equal": ("at least", "ge"),
+    "less_than": ("less than", "lt"),
+    "less_than_equal": ("at most", "le"),
+}
+_TYPES = {
+    "float_type": "must be a number",
+    "float_parsing": "must be a number",
+    "int_type": "must be a whole number",
+    "int_parsing": "must be a whole number",
+    "int_from_float": "must be a whole number, not a fraction",
+    "bool_type": "must be true or false",
+    "bool_parsing": "must be true or false",
+    "string_type": "must be text (put it in quotes)",
+    "list_type": "must be a list ([a, b, ...] or '- item' lines)",
+    "tuple_type": "must be a list ([a, b, ...] or '- item' lines)",
+    "model_type": "must be a section of 'key: value' fields",
+    "model_attributes_type": "must be a section of 'key: value' fields",
+    "dict_type": "must be a section of 'key: value' fields",
+    "finite_number": "must be a finite number (not .inf or .nan)",
+}
+
+
+def _message(kind: str, ctx: dict, loc: Loc, fallback: str) -> str:
+    """A message a user can act on for one pydantic error type, with the bound and its unit."""
+    unit = _unit(loc)
+    if kind in _BOUNDS:
+        word, key = _BOUNDS[kind]
+        return f"must be {word} {ctx[key]:g}{' ' + unit if unit else ''}"
+    if kind in _TYPES:
+        text = _TYPES[kind]
+        return f"{text} [{unit}]" if unit and text.startswith("must be a number") else text
+    if kind == "literal_error":
+        return f"must be one of {ctx['expected']}"
+    if kind == "too_short":
+        return f"needs at least {ctx['min_length']} items, not {ctx['actual_length']}"
+    if kind == "too_long":
+        return f"takes at most {ctx['max_length']} items, not {ctx['actual_length']}"
+    return fallback
+
+
+def _unknown_key(loc: Loc) -> str:
+    known = _keys(loc[:-1])
+    if not known:
+        return "unknown key"
+    close = difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.6)
+    if close:
+        return f"unknown key; did you mean {close[0]!r}?"
+    return f"unknown key; the keys here are {', '.join(known)}"
+
+
+# -- the models, walked by field path ----------------------------------------------------
+def _strip(annotation: Any) -> Any:
+    while get_origin(annotation) is Annotated:
+        annotation = get_args(annotation)[0]
+    return annotation
+
+
+def _walk(loc: Loc) -> tuple[FieldInfo | None, Any] | None:
+    """(the last model field on the path, the annotation at its end), None if no such path."""
+    annotation: Any = Scenario
+    info: FieldInfo | None = None
+    for part in loc:
+        annotation = _strip(annotation)
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            if not isinstance(part, str) or part not in annotation.model_fields:
+                return None
+            info = annotation.model_fields[part]
+            annotation = info.annotation
+        elif get_origin(annotation) in (list, tuple) and isinstance(part, int):
+            args = [a for a in get_args(annotation) if a is not Ellipsis]
+            if not args:
+                return None
+            annotation = (
+                args[0] if get_origin(annotation) is list else args[min(part, len(args) - 1)]
+            )
+        else:
+            return None
+    return info, _strip(annotation)
+
+
+def _field(loc: Loc) -> FieldInfo | None:
+    found = _walk(loc)
+    return None if found is None else found[0]
+
+
+def _keys(loc: Loc) -> list[str]:
+    """The field names of the section at ``loc`` (empty if it is not a section)."""
+    found = _walk(loc)
+    if found is None:
+        return []
+    annotation = found[1]
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return list(annotation.model_fields)
+    return []
+
+
+def _unit(loc: Loc) -> str:
+    """The unit of a field, from the ``[unit]`` its description starts with ("" if none)."""
+    info = _field(loc)
+    m = re.match(r"\[([^\]]+)\]", (info.description or "") if info else "")
+    return m.group(1) if m else ""
+
+
+# -- geometry ----------------------------------------------------------------------------
+def _geometric_problems(scenario: Scenario) -> list[Problem]:
+    try:
+        return find_problems(scenario)
+    except Exception as err:  # a road the geometry cannot even be built from
+        return [
+            Problem(
+                ("track", "control_points"),
+                f"cannot build the road from these points ({type(err).__name__}: {err}); "
+                "check that they go round a closed loop",
+            )
+        ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m marl_attn.scenario_io [--schema PATH] [FILE ...]``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m marl_attn.scenario_io", description="Validate scenario files."
+    )
+    parser.add_argument("files", nargs="*", help="scenario .yaml files or bundled names")
+    parser.add_argument("--schema", metavar="PATH", help="write the JSON Schema to PATH")
+    args = parser.parse_args(argv)
+    if args.schema:
+        write_schema(args.schema)
+        print(f"wrote {args.schema}")
+        if not args.files:
+            return 0
+    return validate_files(args.files)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""The eight IR proximity sensors ps0..ps7 (Webots ``E-puck.proto`` placements and table).
+
+Each sensor casts one ray of the table's range (0.07 m) with ``rayTestBatch``; the hit
+distance is divided by the reflection factor of what it hit (Webots:
+f = 0.2 + 0.8 * red * (1 - 0.5 * roughness) * (1 - 0.5 * occlusion); the other robots are red,
+so f = 1), looked up in the distance -> raw table with linear interpolation, and given
+Gaussian noise with sigma = the table's fraction * value. A sensor that meets nothing reads
+the table's last value. Raw readings lie in 0..4095; normalised ones are raw / 4095.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SENSOR_Z = 0.033  # [m]
+#: (x [m], y [m], heading [deg]) of ps0..ps7 in the robot frame.
+SENSORS = np.array(
+    [
+        (0.030, -0.010, -17.2),
+        (0.022, -0.025, -45.9),
+        (0.000, -0.031, -90.0),
+        (-0.030, -0.015, -151.5),
+        (-0.030, 0.015, 151.2),
+        (0.000, 0.031, 90.0),
+        (0.022, 0.025, 45.8),
+        (0.030, 0.010, 17.1),
+    ]
+)
+#: distance [m], raw value, noise (sigma as a fraction of the value)
+TABLE = np.array(
+    [
+        (0.000, 4095.0, 0.002),
+        (0.005, 2133.33, 0.003),
+        (0.010, 1465.73, 0.007),
+        (0.015, 601.46, 0.0406),
+        (0.020, 383.84, 0.01472),
+        (0.030, 234.93, 0.0241),
+        (0.040, 158.03, 0.0287),
+        (0.050, 120.0, 0.04225),
+        (0.060, 104.09, 0.03065),
+        (0.070, 67.19, 0.04897),
+    ]
+)
+RANGE = float(TABLE[-1, 0])
+MAX_RAW = 4095.0
+#: The farthest a sensor sits from the robot's centre [m].
+SENSOR_REACH = float(np.hypot(SENSORS[:, 0], SENSORS[:, 1]).max())
+
+
+def reflection_factor(red: float, roughness: float = 0.0, occlusion: float = 0.0) -> float:
+    """Webots' reflection factor of a surface."""
+    return 0.2 + 0.8 * red * (1.0 - 0.5 * roughness) * (1.0 - 0.5 * occlusion)
+
+
+def lookup(distance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(raw value, noise fraction) at effective distances [m]; beyond range: the last row."""
+    d = np.clip(distance, 0.0, RANGE)
+    return np.interp(d, TABLE[:, 0], TABLE[:, 1]), np.interp(d, TABLE[:, 0], TABLE[:, 2])
+
+
+class IRSensors:
+    """Reads the eight sensors of one robot in one PyBullet client."""
+
+    def __init__(self, client, robot: int, noise: bool, rng: np.random.Generator):
+        self.client = client
+        self.robot = robot
+        self.noise = noise
+        self.rng = rng
+        self.factors: dict[int, float] = {}  # body id -> reflection factor (default 1)
+        rad = np.radians(SENSORS[:, 2])
+        self._local = SENSORS[:, :2]
+        self._dirs = np.stack([np.cos(rad), np.sin(rad)], axis=1)
+        self._idle = lookup(np.full(8, np.inf))
+
+    def read(self, x: float, y: float, yaw: float, cast: bool = True) -> np.ndarray:
+        """(8,) raw readings at a ground pose; ``cast=False`` when nothing is in range."""
+        if cast:
+            c, s = math.cos(yaw), math.sin(yaw)
+            rot = np.array([[c, -s], [s, c]])
+            start = self._local @ rot.T + (x, y)
+            end = start + RANGE * (self._dirs @ rot.T)
+            z = np.full((8, 1), SENSOR_Z)
+            hits = self.client.rayTestBatch(
+                np.hstack([start, z]).tolist(), np.hstack([end, z]).tolist()
+            )
+            dist = np.full(8, np.inf)
+            for i, h in enumerate(hits):
+                if h[0] >= 0 and h[0] != self.robot:
+                    dist[i] = h[2] * RANGE / self.factors.get(h[0], 1.0)
+            value, frac = lookup(dist)
+        else:
+            value, frac = self._idle
+        if self.noise:
+            value = value + self.rng.standard_normal(8) * frac * value
+        return np.clip(value, 0.0, MAX_RAW)

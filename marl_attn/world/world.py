@@ -1,0 +1,277 @@
+"""The world: one PyBullet client holding the road, the E-puck and the other robots.
+
+``World(scenario, seed)`` builds everything; ``reset()`` puts the robot at its start pose;
+``step(motor_action)`` holds one of the scenario's five wheel-speed pairs for one control
+period and returns the new :class:`Sensing`; ``truth`` is the :class:`GroundTruth` after it.
+Each World owns its own ``BulletClient``, so several live in one process; ``close()`` frees
+it. Nothing here knows of agents, rewards or learning.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+from pybullet_utils import bullet_client
+
+from marl_attn.world import epuck, scene
+from marl_attn.world.camera import AnalyticRenderer, CameraModel, PyBulletRenderer
+from marl_attn.world.ir import MAX_RAW, RANGE, SENSOR_REACH, IRSensors
+from marl_attn.world.obstacles import from_scenario
+from marl_attn.world.records import GroundTruth, Sensing
+from marl_attn.world.track import Track, TrackSpec
+
+LOOKAHEAD = 0.3  # [m] of road over which ``curvature_ahead`` is averaged
+CONTACT_MARGIN = 0.004  # [m] bodies closer than this are checked for contact
+_FOOTPRINT = np.array(
+    [
+        (r * math.cos(a), r * math.sin(a))
+        for r in np.linspace(0.0, epuck.BODY_RADIUS, 5)[1:]
+        for a in np.linspace(0, 2 * math.pi, int(8 * r / epuck.BODY_RADIUS) * 3, endpoint=False)
+    ]
+    + [(0.0, 0.0)]
+)
+
+
+class World:
+    """The simulated testbed of the paper: an E-puck on a two-lane road among other E-pucks."""
+
+    def __init__(self, scenario, seed: int | None = None, gui: bool = False):
+        """``scenario``: a :class:`marl_attn.scenario.Scenario`; ``seed`` overrides its seed."""
+        self.scenario = scenario
+        self.track = Track(TrackSpec.from_model(scenario.track))
+        self.actions = scenario.robot.motor_actions.as_list()
+        self.dt = scenario.physics.control_period
+        self.dynamic = scenario.physics.drive == "dynamic"
+        self.client = bullet_client.BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
+        self._open = True
+        c = self.client
+        if gui:
+            c.configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
+        c.setGravity(0, 0, -9.81)
+        c.setTimeStep(scenario.physics.time_step)
+        self.ground, self.plane = scene.build_ground(c, self.track)
+        start = scenario.robot.start
+        x, y, h = self.track.pose_at(start.arc_length, self.track.lane_offset(start.lane))
+        self._start = epuck.Pose(x, y, h + start.heading)
+        self.robot = epuck.create_epuck(c, self._start)
+        self.obstacles = from_scenario(scenario.obstacles, self.track)
+        self.obstacle_ids = [
+            scene.create_obstacle(c, o.x, o.y, o.yaw, o.half_size, o.height)
+            for o in self.obstacles
+        ]
+        self.camera = CameraModel(scenario.camera)
+        if scenario.camera.renderer == "pybullet":
+            self.renderer = PyBulletRenderer(self.camera, c)
+        else:
+            self.renderer = AnalyticRenderer(self.camera, self.track)
+        self.rng = np.random.default_rng(scenario.seed if seed is None else seed)
+        self.ir = IRSensors(c, self.robot, scenario.robot.ir_noise, self.rng)
+        self.reset(seed)
+
+    # -- episode -----------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> Sensing:
+        """Robot and obstacles back to their start; returns the first sensing."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+            self.ir.rng = self.rng
+        self.pose = epuck.Pose(self._start.x, self._start.y, self._start.yaw)
+        epuck.set_pose(self.client, self.robot, self.pose)
+        self._synced = True
+        for j in (0, 1):
+            self.client.resetJointState(self.robot, j, 0.0, 0.0)
+        self.obstacles = from_scenario(self.scenario.obstacles, self.track)
+        for o, oid in zip(self.obstacles, self.obstacle_ids):
+            scene.place_obstacle(self.client, oid, o.x, o.y, o.yaw)
+        self.wheels = self.actions[("fast", "left", "right", "medium", "slow").index(
+            self.scenario.robot.initial_action
+        )]
+        self.steps = 0
+        self._progress = 0.0
+        self._proj = self.track.project(self.pose.x, self.pose.y)
+        self._collision, self._collided_with = False, -1
+        return self._observe()
+
+    def step(self, motor_action: int) -> Sensing:
+        """Hold motor action ``motor_action`` (0 fast, 1 left, 2 right, 3 medium, 4 slow)."""
+        if not 0 <= int(motor_action) < len(self.actions):
+            raise ValueError(
+                f"motor_action {motor_action!r} is not one of 0..{len(self.actions) - 1}"
+            )
+        return self.step_wheels(self.actions[int(motor_action)])
+
+    def step_wheels(self, wheels: tuple[float, float]) -> Sensing:
+        """Hold (left, right) wheel speeds [rad/s] for one control period."""
+        self._check_open()
+        self.wheels = (float(wheels[0]), float(wheels[1]))
+        moved = [o.advance(self.track, self.dt) for o in self.obstacles]
+        for o, oid, m in zip(self.obstacles, self.obstacle_ids, moved):
+            if m:
+                scene.place_obstacle(self.client, oid, o.x, o.y, o.yaw)
+        if self.dynamic:
+            self._collision, self._collided_with = self._step_dynamic()
+        else:
+            self._collision, self._collided_with = self._step_kinematic()
+        self.steps += 1
+        return self._observe()
+
+    def _step_kinematic(self) -> tuple[bool, int]:
+        new = epuck.integrate(self.pose, self.wheels, self.dt)
+        hit = self._contact(new)
+        if hit < 0:
+            self.pose = new  # the engine's copy is set lazily, by sync(), when it is needed
+            self._synced = False
+        else:
+            # Blocked: a robot cannot drive through another; it stays where it was.
+            self._synced = False
+            self.sync()
+        return hit >= 0, hit
+
+    def sync(self) -> None:
+        """Put the engine's robot at the kinematic pose (rays, rendering and contacts need it)."""
+        if not self._synced and not self.dynamic:
+            epuck.set_pose(self.client, self.robot, self.pose)
+        self._synced = True
+
+    def _step_dynamic(self) -> tuple[bool, int]:
+        c = self.client
+        hit = -1
+        for _ in range(self.scenario.physics.substeps):
+            epuck.drive_wheels(c, self.robot, self.wheels)
+            c.stepSimulation()
+            if hit < 0:
+                for i, oid in enumerate(self.obstacle_ids):
+                    if c.getContactPoints(self.robot, oid):
+                        hit = i
+                        break
+        self.pose = epuck.get_pose(c, self.robot)
+        return hit >= 0, hit
+
+    def _contact(self, pose: epuck.Pose) -> int:
+        """Index of an obstacle the robot touches at ``pose``, or -1 (engine contact test)."""
+        reach = 2 * epuck.BODY_RADIUS + CONTACT_MARGIN
+        near = [
+            i for i, o in enumerate(self.obstacles) if math.hypot(o.x - pose.x, o.y - pose.y) < reach
+        ]
+        if not near:
+            return -1
+        epuck.set_pose(self.client, self.robot, pose)
+        self._synced = False
+        self.client.performCollisionDetection()
+        for i in near:
+            for cp in self.client.getContactPoints(self.robot, self.obstacle_ids[i]):
+                if cp[8] <= 0.0:
+                    return i
+        return -1
+
+    # -- sensing -----------------------------------------------------------------------
+    def _observe(self) -> Sensing:
+        x, y, yaw = self.pose.x, self.pose.y, self.pose.yaw
+        boxes = [o.box for o in self.obstacles]
+        if isinstance(self.renderer, PyBulletRenderer):
+            self.sync()
+        classes = self.renderer.render(x, y, yaw, boxes)
+        # A ray cannot reach a body farther than its range: cast only when one is that close.
+        reach = SENSOR_REACH + RANGE + epuck.BODY_RADIUS
+        cast = any(math.hypot(o.x - x, o.y - y) < reach for o in self.obstacles)
+        if cast:
+            self.sync()
+        raw = self.ir.read(x, y, yaw, cast=cast)
+        self.sensing = Sensing(
+            regions=self.camera.region_fractions(classes),
+            ir_raw=raw,
+            ir=raw / MAX_RAW,
+            classes=classes,
+        )
+        self._update_truth()
+        return self.sensing
+
+    def sense(self) -> Sensing:
+        """The sensing of the current state (as returned by the last reset or step)."""
+        return self.sensing
+
+    def _update_truth(self) -> None:
+        x, y, yaw = self.pose.x, self.pose.y, self.pose.yaw
+        tr = self.track
+        prev = self._proj
+        proj = tr.project(x, y, hint=prev.index)
+        ds = (proj.arc_length - prev.arc_length + tr.length / 2) % tr.length - tr.length / 2
+        self._progress += ds
+        self._proj = proj
+        c, s = math.cos(yaw), math.sin(yaw)
+        foot = _FOOTPRINT @ np.array([[c, s], [-s, c]]) + (x, y)
+        hw = tr.half_width
+        lane = -1 if abs(proj.lateral) > hw else (0 if proj.lateral < 0 else 1)
+        gap, side, bearing, idx = math.inf, "none", 0.0, -1
+        for i, o in enumerate(self.obstacles):
+            d = math.hypot(o.x - x, o.y - y) - 2 * epuck.BODY_RADIUS
+            if d < gap:
+                gap, idx = d, i
+                bearing = _wrap(math.atan2(o.y - y, o.x - x) - yaw)
+        if idx >= 0:
+            side = _side(bearing)
+        v, w = epuck.body_velocity(self.wheels)
+        self.truth = GroundTruth(
+            x=x,
+            y=y,
+            yaw=yaw,
+            speed=v,
+            turn_rate=w,
+            wheels=self.wheels,
+            footprint_on_road=tr.inside_fraction(foot),
+            collision=self._collision,
+            collided_with=self._collided_with,
+            arc_length=proj.arc_length,
+            lateral=proj.lateral,
+            lane=lane,
+            heading_error=_wrap(yaw - proj.heading),
+            curvature=proj.curvature,
+            curvature_ahead=tr.curvature_ahead(proj.arc_length, LOOKAHEAD),
+            laps=self._progress / tr.length,
+            nearest_obstacle_gap=gap,
+            nearest_obstacle_side=side,
+            nearest_obstacle_bearing=bearing,
+            nearest_obstacle_index=idx,
+            steps=self.steps,
+            time=self.steps * self.dt,
+        )
+
+    # -- lifetime ----------------------------------------------------------------------
+    def _check_open(self) -> None:
+        if not self._open:
+            raise RuntimeError("this World is closed")
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client (idempotent)."""
+        if self._open:
+            self._open = False
+            try:
+                self.client.disconnect()
+            except p.error:
+                pass
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _side(bearing: float) -> str:
+    """left / ahead / right / behind from a bearing in the robot frame."""
+    if abs(bearing) <= math.radians(20):
+        return "ahead"
+    if abs(bearing) >= math.radians(110):
+        return "behind"
+    return "left" if bearing > 0 else "right"

@@ -1,0 +1,41 @@
+# The paper's testbed (Fig. 3b): an irregular closed two-lane road with curves of both
+# directions and two other E-pucks wearing red bounding boxes. Units: metres, seconds, radians.
+name: paper
+description: >
+  Irregular closed road with left and right curves and two passive E-pucks, after the
+  paper's Fig. 3b.
+seed: 0
+track:
+  control_points:
+    - [0.0, 0.0]
+    - [0.8, -0.05]
+    - [1.5, 0.1]
+    - [1.95, 0.5]
+    - [1.9, 1.05]
+    - [1.45, 1.25]
+    - [1.05, 1.0]
+    - [0.65, 0.95]
+    - [0.35, 1.4]
+    - [-0.2, 1.5]
+    - [-0.6, 1.1]
+    - [-0.55, 0.45]
+  lane_width: 0.11
+  line_width: 0.012
+  centre_line: dashed
+robot:
+  start: {arc_length: 0.0, lane: 0}
+  ir_noise: true
+camera:
+  width: 52
+  height: 39
+  fov: 0.84
+  tilt: 0.36
+  near_far_row: 9
+  renderer: analytic
+obstacles:
+  - {arc_length: 1.6, lane: 0}
+  - {arc_length: 4.2, lane: 1}
+physics:
+  drive: kinematic
+  time_step: 0.004166666666666667
+  control_period: 0.2
