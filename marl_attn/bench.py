@@ -33,7 +33,8 @@ def lane_keeper(world) -> int:
     """A motor action that keeps a lane, moving over for an obstacle ahead (bench only)."""
     truth = world.truth
     lane = world.scenario.robot.start.lane
-    if truth.nearest_obstacle_gap < 0.35 and truth.nearest_obstacle_side in ("ahead", "left", "right"):
+    ahead = truth.nearest_obstacle_side in ("ahead", "left", "right")
+    if truth.nearest_obstacle_gap < 0.35 and ahead:
         blocked = world.obstacles[truth.nearest_obstacle_index]
         lane = 1 if blocked.lateral < 0 else 0
     err = (truth.lateral - world.track.lane_offset(lane)) * 8.0 + truth.heading_error

@@ -49,6 +49,7 @@ class CameraModel:
         self.width, self.height = cam.width, cam.height
         self.fov, self.vfov = cam.fov, cam.vertical_fov
         self.mount = np.asarray(cam.mount, dtype=float)
+        self._mount = tuple(float(v) for v in cam.mount)
         self.tilt = cam.tilt
         self.near, self.far = cam.near_clip, cam.far_clip
         self.near_far_row = cam.near_far_row
@@ -68,8 +69,8 @@ class CameraModel:
             t = np.where(dz < 0, self.mount[2] / -np.where(dz < 0, dz, -1.0), np.inf)
         self.ground_ok = (t >= self.near) & (t <= self.far)
         self.ground_t = np.where(self.ground_ok, t, np.inf)
-        self.ground_xy = self.mount[None, :2] + np.where(self.ground_ok, t, 0.0)[:, None] * (
-            self.rays[:, :2]
+        self.ground_xy = (
+            self.mount[None, :2] + np.where(self.ground_ok, t, 0.0)[:, None] * (self.rays[:, :2])
         )
         # How far from the lens anything can be seen: the farthest ground hit, or the far
         # clip if some ray misses the ground.
@@ -78,6 +79,8 @@ class CameraModel:
         self.left = np.array([0.0, 1.0, 0.0])
         self._fx = (w / 2) / math.tan(self.fov / 2)
         self._fy = (h / 2) / math.tan(self.vfov / 2)
+        self.all_pixels = np.arange(w * h)
+        self.pixel_grid = self.all_pixels.reshape(h, w)
         self.region_id = self._regions().ravel()
         self.region_sizes = np.bincount(self.region_id, minlength=6).astype(float)
         self._region_base = self.region_id * N_CLASSES
@@ -92,11 +95,11 @@ class CameraModel:
         far = (row < self.near_far_row).astype(int) * 3
         return far[:, None] + third[None, :]  # 0 MN, 1 LN, 2 RN, 3 MF, 4 LF, 5 RF
 
-    def lens_world(self, x: float, y: float, yaw: float) -> np.ndarray:
+    def lens_world(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
         """The lens position in the world for a robot ground pose."""
         c, s = math.cos(yaw), math.sin(yaw)
-        mx, my, mz = self.mount
-        return np.array([x + c * mx - s * my, y + s * mx + c * my, mz])
+        mx, my, mz = self._mount
+        return (x + c * mx - s * my, y + s * mx + c * my, mz)
 
     def region_fractions(self, classes: np.ndarray) -> np.ndarray:
         """(6, 4) fractions of road, line, obstacle, grass per region (MN, LN, RN, MF, LF, RF)."""
@@ -111,34 +114,67 @@ class AnalyticRenderer:
         self.model = model
         self.track = track
         self._inv = 1.0 / track.spec.resolution
-        self._gx = model.ground_xy[:, 0] * self._inv
-        self._gy = model.ground_xy[:, 1] * self._inv
+        self._g = model.ground_xy * self._inv
+        self._gx = np.ascontiguousarray(self._g[:, 0])
+        self._gy = np.ascontiguousarray(self._g[:, 1])
+        ny, nx = track.raster.shape
+        self._nx = nx
+        self._limits = (nx - 1.0, ny - 1.0)
+        # The ground points' bounding box in the robot frame: if its four corners fall in the
+        # raster, so does every point (the raster is a rectangle), and no per-pixel check is
+        # needed.
+        lo, hi = self._g.min(0), self._g.max(0)
+        self._corners = [(lo[0], lo[1]), (lo[0], hi[1]), (hi[0], lo[1]), (hi[0], hi[1])]
         miss = np.flatnonzero(~model.ground_ok)
         self._miss = miss if len(miss) else None
+        self._z_slabs: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def _hull_inside(self, c: float, s: float, off: tuple[float, float]) -> bool:
+        nx1, ny1 = self._limits
+        for gx, gy in self._corners:
+            u = gx * c - gy * s + off[0]
+            v = gx * s + gy * c + off[1]
+            if not (0.0 <= u < nx1 and 0.0 <= v < ny1):
+                return False
+        return True
 
     def render(self, x: float, y: float, yaw: float, boxes: list[Box]) -> np.ndarray:
-        """(H, W) uint8 class map seen from a robot ground pose."""
+        """(H, W) uint8 class map seen from a robot ground pose.
+
+        ``boxes``: the obstacles, anything with ``x, y, yaw, half_size, height``.
+        """
         m = self.model
         c, s = math.cos(yaw), math.sin(yaw)
         # Ground hits straight into raster units: one rotation, one shift.
         x0, y0, _, _ = self.track.bounds
-        u = self._gx * c - self._gy * s
-        u += (x - x0) * self._inv
-        v = self._gx * s + self._gy * c
-        v += (y - y0) * self._inv
-        classes = self.track.classify_cells(*self.track.cells_scaled(u, v))
+        off = ((x - x0) * self._inv, (y - y0) * self._inv)
+        gx, gy = self._gx, self._gy
+        u = gx * c
+        u -= gy * s
+        u += off[0]
+        v = gx * s
+        v += gy * c
+        v += off[1]
+        if self._hull_inside(c, s, off):
+            flat = v.astype(np.intp)
+            flat *= self._nx
+            flat += u.astype(np.intp)
+            classes = self.track.raster_flat[flat]
+        else:
+            classes = self.track.classify_cells(*self.track.cells_scaled(u, v))
         if self._miss is not None:
             classes[self._miss] = SKY
-        if boxes:
-            lens = m.lens_world(x, y, yaw)
-            for b in boxes:
-                if math.hypot(b.x - lens[0], b.y - lens[1]) > m.reach + 1.5 * b.half_size:
-                    continue
-                pix = self._candidates(x, y, c, s, b)
-                if pix is None:
-                    continue
-                hit = self._box_hits(lens, c, s, b, pix)
-                classes[hit] = OBSTACLE
+        lens = None
+        for b in boxes:
+            r = m.reach + 1.5 * b.half_size
+            if (b.x - x) ** 2 + (b.y - y) ** 2 > r * r:
+                continue
+            pix = self._candidates(x, y, c, s, b)
+            if pix is None:
+                continue
+            if lens is None:
+                lens = m.lens_world(x, y, yaw)
+            classes[self._box_hits(lens, c, s, b, pix)] = OBSTACLE
         return classes.reshape(m.height, m.width)
 
     def _candidates(self, x: float, y: float, c: float, s: float, b: Box) -> np.ndarray | None:
@@ -146,59 +182,76 @@ class AnalyticRenderer:
         m = self.model
         h = b.half_size
         cb, sb = math.cos(b.yaw), math.sin(b.yaw)
-        cx = b.x + np.array([h, h, -h, -h]) * cb - np.array([h, -h, h, -h]) * sb
-        cy = b.y + np.array([h, h, -h, -h]) * sb + np.array([h, -h, h, -h]) * cb
-        # Corners in the robot frame, relative to the lens.
-        qx = c * (cx - x) + s * (cy - y) - m.mount[0]
-        qy = -s * (cx - x) + c * (cy - y) - m.mount[1]
-        qx = np.concatenate([qx, qx])
-        qy = np.concatenate([qy, qy])
-        qz = np.array([-m.mount[2]] * 4 + [b.height - m.mount[2]] * 4)
-        depth = qx * m.axis[0] + qz * m.axis[2]
-        if depth.max() <= m.near:
+        mx, my, mz = m.mount
+        ax0, ax2 = m.axis[0], m.axis[2]
+        up0, up2 = m.up[0], m.up[2]
+        cols, rows, behind = [], [], 0
+        for ex, ey in ((h, h), (h, -h), (-h, h), (-h, -h)):
+            wx = b.x + ex * cb - ey * sb - x
+            wy = b.y + ex * sb + ey * cb - y
+            qx = c * wx + s * wy - mx  # corner relative to the lens, robot frame
+            qy = -s * wx + c * wy - my
+            for qz in (-mz, b.height - mz):
+                depth = qx * ax0 + qz * ax2
+                if depth <= m.near:
+                    behind += 1
+                    continue
+                cols.append(-qy / depth * m._fx + m.width / 2)
+                rows.append(-(qx * up0 + qz * up2) / depth * m._fy + m.height / 2)
+        if behind == 8:
             return None  # wholly behind the lens
-        if depth.min() <= m.near:
-            return np.arange(m.width * m.height)
-        col = -qy / depth * m._fx + m.width / 2
-        row = -(qx * m.up[0] + qz * m.up[2]) / depth * m._fy + m.height / 2
-        c0, c1 = max(0, int(col.min()) - 1), min(m.width - 1, int(col.max()) + 1)
-        r0, r1 = max(0, int(row.min()) - 1), min(m.height - 1, int(row.max()) + 1)
+        if behind:
+            return m.all_pixels
+        c0, c1 = max(0, int(min(cols)) - 1), min(m.width - 1, int(max(cols)) + 1)
+        r0, r1 = max(0, int(min(rows)) - 1), min(m.height - 1, int(max(rows)) + 1)
         if c0 > c1 or r0 > r1:
             return None
-        return (np.arange(r0, r1 + 1)[:, None] * m.width + np.arange(c0, c1 + 1)).ravel()
+        return m.pixel_grid[r0 : r1 + 1, c0 : c1 + 1].ravel()
 
-    def _box_hits(
-        self, lens: np.ndarray, c: float, s: float, b: Box, pix: np.ndarray
-    ) -> np.ndarray:
+    def _box_hits(self, lens: tuple, c: float, s: float, b: Box, pix: np.ndarray) -> np.ndarray:
         """Those of ``pix`` whose ray meets the box before the ground (slab method)."""
         m = self.model
         rays = m.rays[pix]
-        # Rays in the world, then in the box's frame.
-        rx = c * rays[:, 0] - s * rays[:, 1]
-        ry = s * rays[:, 0] + c * rays[:, 1]
-        rz = rays[:, 2]
+        # Rays and lens in the box's frame: the rays turn by the robot's yaw less the box's.
+        rel = math.atan2(s, c) - b.yaw
+        cr, sr = math.cos(rel), math.sin(rel)
+        dx = cr * rays[:, 0] - sr * rays[:, 1]
+        dy = sr * rays[:, 0] + cr * rays[:, 1]
         cb, sb = math.cos(b.yaw), math.sin(b.yaw)
-        ox, oy = lens[0] - b.x, lens[1] - b.y
-        o = np.array([cb * ox + sb * oy, -sb * ox + cb * oy, lens[2]])
-        dx = cb * rx + sb * ry
-        dy = -sb * rx + cb * ry
-        lo = np.array([-b.half_size, -b.half_size, 0.0])
-        hi = np.array([b.half_size, b.half_size, b.height])
-        tmin = np.full(len(rx), -np.inf)
-        tmax = np.full(len(rx), np.inf)
+        lx, ly = lens[0] - b.x, lens[1] - b.y
+        ox, oy = cb * lx + sb * ly, -sb * lx + cb * ly
+        h = b.half_size
+        tz0, tz1 = self._z_slab(b.height)
         with np.errstate(divide="ignore", invalid="ignore"):
-            for axis, d in enumerate((dx, dy, rz)):
-                t1 = (lo[axis] - o[axis]) / d
-                t2 = (hi[axis] - o[axis]) / d
-                parallel = np.abs(d) < 1e-12
-                inside = (o[axis] >= lo[axis]) & (o[axis] <= hi[axis])
-                a = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
-                z = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
-                tmin = np.maximum(tmin, a)
-                tmax = np.minimum(tmax, z)
-        t_enter = np.maximum(tmin, m.near)
-        hit = (tmax >= t_enter) & (t_enter <= m.far) & (t_enter < m.ground_t[pix])
+            inv = 1.0 / dx
+            t1 = (-h - ox) * inv
+            t2 = (h - ox) * inv
+            tmin = np.maximum(np.minimum(t1, t2), tz0[pix])
+            tmax = np.minimum(np.maximum(t1, t2), tz1[pix])
+            inv = 1.0 / dy
+            t1 = (-h - oy) * inv
+            t2 = (h - oy) * inv
+            np.maximum(tmin, np.minimum(t1, t2), out=tmin)
+            np.minimum(tmax, np.maximum(t1, t2), out=tmax)
+        np.maximum(tmin, m.near, out=tmin)
+        hit = (tmax >= tmin) & (tmin <= m.far) & (tmin < m.ground_t[pix])
         return pix[hit]
+
+    def _z_slab(self, height: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per pixel, the ray's parameter interval between z = 0 and z = height (cached)."""
+        slab = self._z_slabs.get(height)
+        if slab is None:
+            m = self.model
+            rz = m.rays[:, 2]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1 = (0.0 - m.mount[2]) / rz
+                t2 = (height - m.mount[2]) / rz
+            flat = np.abs(rz) < 1e-12
+            inside = 0.0 <= m.mount[2] <= height
+            lo = np.where(flat, -np.inf if inside else np.inf, np.minimum(t1, t2))
+            hi = np.where(flat, np.inf if inside else -np.inf, np.maximum(t1, t2))
+            slab = self._z_slabs[height] = (lo, hi)
+        return slab
 
 
 class PyBulletRenderer:
@@ -227,6 +280,7 @@ class PyBulletRenderer:
         lens = m.lens_world(x, y, yaw)
         ax = np.array([c * m.axis[0], s * m.axis[0], m.axis[2]])
         up = np.array([c * m.up[0], s * m.up[0], m.up[2]])
+        lens = np.array(lens)
         view = self.client.computeViewMatrix(lens.tolist(), (lens + ax).tolist(), up.tolist())
         _, _, rgba, _, seg = self.client.getCameraImage(
             m.width,

@@ -94,4 +94,7 @@ class IRSensors:
             value, frac = self._idle
         if self.noise:
             value = value + self.rng.standard_normal(8) * frac * value
-        return np.clip(value, 0.0, MAX_RAW)
+            np.minimum(np.maximum(value, 0.0, out=value), MAX_RAW, out=value)
+        else:
+            value = value.copy()
+        return value

@@ -1,4 +1,8 @@
-"""What the world reports each control period: the robot's senses and the ground truth."""
+"""What the world reports each control period: the robot's senses and the ground truth.
+
+Plain slotted records (not frozen: building a frozen one costs a step several microseconds);
+the world makes a new one every control period and never changes one it has handed out.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Sensing:
     """What the robot's sensors read.
 
@@ -22,7 +26,7 @@ class Sensing:
     classes: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class GroundTruth:
     """The true state of the robot and its surroundings after a control period.
 

@@ -64,8 +64,8 @@ def build_ground(client, track: Track) -> tuple[int, int]:
     xs = np.linspace(x0, x1, nx + 1)
     ys = np.linspace(y0, y1, ny + 1)
     verts, uvs, idx = [], [], []
-    for i, x in enumerate(xs):
-        for j, y in enumerate(ys):
+    for x in xs:
+        for y in ys:
             verts.append([float(x), float(y), 0.0])
             uvs.append([(x - x0) / (x1 - x0), (y - y0) / (y1 - y0)])
     for i in range(nx):

@@ -63,7 +63,7 @@ class TrackSpec:
         return self.lanes * self.lane_width / 2.0
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Projection:
     """The nearest centre-line point to a ground point."""
 
@@ -104,7 +104,10 @@ class Track:
         self.normals = np.stack([-self.tangents[:, 1], self.tangents[:, 0]], axis=1)
         self.headings = np.arctan2(self.tangents[:, 1], self.tangents[:, 0])
         self.curvature = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / sp**3
-        self._window = np.arange(-24, 25)
+        # Plain floats per sample for scalar queries (numpy scalar indexing is slow).
+        self._rows = np.column_stack(
+            [self.points, self.tangents, self.s, self.headings, self.curvature]
+        ).tolist()
         self._curv_cum = np.r_[0.0, np.cumsum(np.r_[self.curvature, self.curvature])]
         self._tree = cKDTree(self.points)
         m = spec.margin + self.half_width
@@ -135,25 +138,38 @@ class Track:
         return float(x), float(y), math.atan2(tan[1], tan[0])
 
     def project(self, x: float, y: float, hint: int | None = None) -> Projection:
-        """The nearest centre-line point; ``hint`` (a previous index) makes it a local search."""
-        n = len(self.s)
+        """The nearest centre-line point; ``hint`` (a previous index) makes it a local search.
+
+        With a hint, the search walks along the samples while the distance falls (a robot
+        moves a few samples per control period); far from the road it asks the k-d tree.
+        """
         if hint is not None:
-            idx = (self._window + hint) % n
-            d = (self.points[idx, 0] - x) ** 2 + (self.points[idx, 1] - y) ** 2
-            k = int(np.argmin(d))
-            if 2 <= k <= len(idx) - 3:
-                return self._refine(x, y, int(idx[k]))
+            rows = self._rows
+            n = len(rows)
+            i = hint % n
+            d = _d2(rows[i], x, y)
+            for step in (1, -1):
+                j = (i + step) % n
+                dj = _d2(rows[j], x, y)
+                if dj < d:
+                    for _ in range(400):
+                        i, d = j, dj
+                        j = (i + step) % n
+                        dj = _d2(rows[j], x, y)
+                        if dj >= d:
+                            break
+                    break
+            if d <= (self.half_width + 0.25) ** 2:
+                return self._refine(x, y, i)
         _, i = self._tree.query((x, y))
         return self._refine(x, y, int(i))
 
     def _refine(self, x: float, y: float, i: int) -> Projection:
-        px, py = self.points[i]
-        tx, ty = self.tangents[i]
+        px, py, tx, ty, s0, head, curv = self._rows[i]
         dx, dy = x - px, y - py
         along = dx * tx + dy * ty
         lateral = -dx * ty + dy * tx
-        s = (self.s[i] + along) % self.length
-        return Projection(s, lateral, float(self.headings[i]), float(self.curvature[i]), i)
+        return Projection((s0 + along) % self.length, lateral, head, curv, i)
 
     def project_many(self, xy: np.ndarray, upper: float = np.inf) -> tuple[np.ndarray, ...]:
         """Vectorised projection of (N, 2) points: (arc length, lateral, index).
@@ -220,6 +236,12 @@ class Track:
             self._ny, self._nx = self._raster.shape
 
     @property
+    def raster_flat(self) -> np.ndarray:
+        """The raster as one flat array (index: row * nx + col)."""
+        self._ensure_raster()
+        return self._flat
+
+    @property
     def raster(self) -> np.ndarray:
         """(ny, nx) uint8 ground classes; row k is y0 + (k + 0.5) * resolution."""
         self._ensure_raster()
@@ -271,6 +293,11 @@ class Track:
         if ok is not None:
             inside &= ok
         return float(np.count_nonzero(inside)) / len(flat)
+
+
+def _d2(row: list[float], x: float, y: float) -> float:
+    dx, dy = x - row[0], y - row[1]
+    return dx * dx + dy * dy
 
 
 @lru_cache(maxsize=8)

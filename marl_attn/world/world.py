@@ -22,6 +22,7 @@ from marl_attn.world.obstacles import from_scenario
 from marl_attn.world.records import GroundTruth, Sensing
 from marl_attn.world.track import Track, TrackSpec
 
+_INV_RAW = 1.0 / MAX_RAW
 LOOKAHEAD = 0.3  # [m] of road over which ``curvature_ahead`` is averaged
 CONTACT_MARGIN = 0.004  # [m] bodies closer than this are checked for contact
 _FOOTPRINT = np.array(
@@ -58,8 +59,7 @@ class World:
         self.robot = epuck.create_epuck(c, self._start)
         self.obstacles = from_scenario(scenario.obstacles, self.track)
         self.obstacle_ids = [
-            scene.create_obstacle(c, o.x, o.y, o.yaw, o.half_size, o.height)
-            for o in self.obstacles
+            scene.create_obstacle(c, o.x, o.y, o.yaw, o.half_size, o.height) for o in self.obstacles
         ]
         self.camera = CameraModel(scenario.camera)
         if scenario.camera.renderer == "pybullet":
@@ -82,11 +82,11 @@ class World:
         for j in (0, 1):
             self.client.resetJointState(self.robot, j, 0.0, 0.0)
         self.obstacles = from_scenario(self.scenario.obstacles, self.track)
-        for o, oid in zip(self.obstacles, self.obstacle_ids):
+        for o, oid in zip(self.obstacles, self.obstacle_ids, strict=True):
             scene.place_obstacle(self.client, oid, o.x, o.y, o.yaw)
-        self.wheels = self.actions[("fast", "left", "right", "medium", "slow").index(
-            self.scenario.robot.initial_action
-        )]
+        self.wheels = self.actions[
+            ("fast", "left", "right", "medium", "slow").index(self.scenario.robot.initial_action)
+        ]
         self.steps = 0
         self._progress = 0.0
         self._proj = self.track.project(self.pose.x, self.pose.y)
@@ -106,7 +106,7 @@ class World:
         self._check_open()
         self.wheels = (float(wheels[0]), float(wheels[1]))
         moved = [o.advance(self.track, self.dt) for o in self.obstacles]
-        for o, oid, m in zip(self.obstacles, self.obstacle_ids, moved):
+        for o, oid, m in zip(self.obstacles, self.obstacle_ids, moved, strict=True):
             if m:
                 scene.place_obstacle(self.client, oid, o.x, o.y, o.yaw)
         if self.dynamic:
@@ -152,7 +152,9 @@ class World:
         """Index of an obstacle the robot touches at ``pose``, or -1 (engine contact test)."""
         reach = 2 * epuck.BODY_RADIUS + CONTACT_MARGIN
         near = [
-            i for i, o in enumerate(self.obstacles) if math.hypot(o.x - pose.x, o.y - pose.y) < reach
+            i
+            for i, o in enumerate(self.obstacles)
+            if math.hypot(o.x - pose.x, o.y - pose.y) < reach
         ]
         if not near:
             return -1
@@ -168,7 +170,7 @@ class World:
     # -- sensing -----------------------------------------------------------------------
     def _observe(self) -> Sensing:
         x, y, yaw = self.pose.x, self.pose.y, self.pose.yaw
-        boxes = [o.box for o in self.obstacles]
+        boxes = self.obstacles  # each has x, y, yaw, half_size, height
         if isinstance(self.renderer, PyBulletRenderer):
             self.sync()
         classes = self.renderer.render(x, y, yaw, boxes)
@@ -178,12 +180,7 @@ class World:
         if cast:
             self.sync()
         raw = self.ir.read(x, y, yaw, cast=cast)
-        self.sensing = Sensing(
-            regions=self.camera.region_fractions(classes),
-            ir_raw=raw,
-            ir=raw / MAX_RAW,
-            classes=classes,
-        )
+        self.sensing = Sensing(self.camera.region_fractions(classes), raw, raw * _INV_RAW, classes)
         self._update_truth()
         return self.sensing
 
@@ -199,9 +196,17 @@ class World:
         ds = (proj.arc_length - prev.arc_length + tr.length / 2) % tr.length - tr.length / 2
         self._progress += ds
         self._proj = proj
-        c, s = math.cos(yaw), math.sin(yaw)
-        foot = _FOOTPRINT @ np.array([[c, s], [-s, c]]) + (x, y)
         hw = tr.half_width
+        # Every footprint point lies within |lateral| + r of the centre line and at least
+        # |lateral| - r from it: wholly inside or outside needs no raster look-up.
+        r = epuck.BODY_RADIUS
+        if abs(proj.lateral) + r <= hw:
+            on_road = 1.0
+        elif abs(proj.lateral) - r > hw:
+            on_road = 0.0
+        else:
+            c, s = math.cos(yaw), math.sin(yaw)
+            on_road = tr.inside_fraction(_FOOTPRINT @ np.array([[c, s], [-s, c]]) + (x, y))
         lane = -1 if abs(proj.lateral) > hw else (0 if proj.lateral < 0 else 1)
         gap, side, bearing, idx = math.inf, "none", 0.0, -1
         for i, o in enumerate(self.obstacles):
@@ -219,11 +224,11 @@ class World:
             speed=v,
             turn_rate=w,
             wheels=self.wheels,
-            footprint_on_road=tr.inside_fraction(foot),
+            footprint_on_road=on_road,
             collision=self._collision,
             collided_with=self._collided_with,
-            arc_length=proj.arc_length,
-            lateral=proj.lateral,
+            arc_length=float(proj.arc_length),
+            lateral=float(proj.lateral),
             lane=lane,
             heading_error=_wrap(yaw - proj.heading),
             curvature=proj.curvature,
