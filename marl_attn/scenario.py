@@ -250,6 +250,92 @@ class Physics(_Model):
         return round(self.control_period / self.time_step)
 
 
+LDE_NAMES = ("mn", "ln", "rn", "mf", "lf", "rf", "ir")
+RegionName = Literal["MN", "LN", "RN", "MF", "LF", "RF"]
+
+
+class Reward(_Model):
+    """The motor reward (paper section IV): at most 0, by priority (see marl_attn.task)."""
+
+    collision: float = Field(-10.0, le=0.0, description="punishment for touching another robot")
+    off_road: float = Field(
+        -5.0, le=0.0, description="punishment x the fraction of the footprint outside the road"
+    )
+    bad_view: float = Field(-2.0, le=0.0, description="punishment for a bad view of the road")
+    bad_view_region: RegionName = Field(
+        "MN", description="the region whose view of the road is judged"
+    )
+    bad_view_min_road: float = Field(
+        0.5, ge=0.0, le=1.0, description="a view is bad below this fraction of road + line"
+    )
+    speed: float = Field(
+        -1.0, le=0.0, description="punishment x (v_max - v) / v_max for an inappropriate speed"
+    )
+    max_speed: float | None = Field(
+        None, gt=0.0, description="[m/s] the maximum allowed speed; default: the fast action's"
+    )
+
+
+class Costs(_Model):
+    """Perceptual costs of consulting each LDE (at most 0; the paper's values by default)."""
+
+    mn: float = Field(-1.5, le=0.0, description="middle-near vision")
+    ln: float = Field(-2.0, le=0.0, description="left-near vision")
+    rn: float = Field(-2.0, le=0.0, description="right-near vision")
+    mf: float = Field(-1.5, le=0.0, description="middle-far vision")
+    lf: float = Field(-2.0, le=0.0, description="left-far vision")
+    rf: float = Field(-2.0, le=0.0, description="right-far vision")
+    ir: float = Field(-0.5, le=0.0, description="the eight IR sensors")
+
+
+class Perception(_Model):
+    """Consultations in phase 3 and what the full observer sees."""
+
+    costs: Costs = Field(default_factory=Costs)
+    gist: Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"] | None = (
+        Field("lde_mn", description="the default consultation each decision starts with")
+    )
+    gist_charged: bool = Field(True, description="the gist costs like any other consultation")
+    latency: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="[s] the world moves this long per consultation (0: not at all); a whole "
+        "number of physics steps",
+    )
+    full_observer_ir: bool = Field(
+        True, description="the full observer sees the IR readings too (false: the paper's eq. 3)"
+    )
+    average_punishment_unit: float = Field(
+        -2.0, le=0.0, description="the paper's footnote 9 unit for the full observer's total"
+    )
+
+
+class Episode(_Model):
+    """When an episode ends."""
+
+    terminate_on_collision: bool = Field(True, description="false: a collision only punishes")
+    off_road_fraction: float = Field(
+        0.5, ge=0.0, le=1.0, description="a motor step counts as off the road below this footprint"
+    )
+    max_off_road_steps: int = Field(
+        10, ge=0, description="terminate after more motor steps off the road in a row"
+    )
+    laps: float = Field(3.0, ge=0.0, description="terminate after this many laps (0: never)")
+    max_motor_steps: int = Field(1500, ge=1, description="truncate after this many motor steps")
+
+
+class Labels(_Model):
+    """Thresholds of the situation labels used by metrics."""
+
+    obstacle_near: float = Field(
+        0.25, gt=0.0, description="[m] gap below which another robot is near"
+    )
+    curve: float = Field(
+        1.5, gt=0.0, description="[1/m] mean curvature ahead beyond which the road is a curve"
+    )
+
+
 class Scenario(_Model):
     """A whole scenario: road, robot, camera, obstacles, physics and seed."""
 
@@ -261,6 +347,10 @@ class Scenario(_Model):
     camera: Camera = Field(default_factory=Camera)
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=32)
     physics: Physics = Field(default_factory=Physics)
+    reward: Reward = Field(default_factory=Reward)
+    perception: Perception = Field(default_factory=Perception)
+    episode: Episode = Field(default_factory=Episode)
+    labels: Labels = Field(default_factory=Labels)
 
     @model_validator(mode="after")
     def _lanes(self) -> Scenario:
@@ -268,6 +358,12 @@ class Scenario(_Model):
             raise ValueError(
                 f"robot.start.lane {self.robot.start.lane} does not exist "
                 f"(the road has lanes 0..{self.track.lanes - 1})"
+            )
+        n = self.perception.latency / self.physics.time_step
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise ValueError(
+                f"perception.latency {self.perception.latency} s is not a whole number of "
+                f"physics steps of {self.physics.time_step} s"
             )
         return self
 

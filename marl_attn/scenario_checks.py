@@ -72,7 +72,9 @@ def show(value: object, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _show(value: object) -> str:
+def _show(value: object, depth: int = 0) -> str:
+    if depth > 4:
+        return "..."
     if isinstance(value, bool):
         return "true" if value else "false"
     if value is None:
@@ -82,9 +84,10 @@ def _show(value: object) -> str:
     if isinstance(value, str):
         return repr(value)
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_show(v) for v in value) + "]"
+        return "[" + ", ".join(_show(v, depth + 1) for v in value[:8]) + "]"
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{k}: {_show(v)}" for k, v in value.items()) + "}"
+        items = list(value.items())[:8]
+        return "{" + ", ".join(f"{k}: {_show(v, depth + 1)}" for k, v in items) + "}"
     return str(value)
 
 

@@ -39,6 +39,7 @@ from marl_attn.scenario_checks import Problem, dotted, find_problems, format_pro
 Loc = tuple[str | int, ...]
 
 _ABSENT = object()
+_OVERRIDE_KEY = (True, 0)  # problem lines sort by (from an override, line in the file)
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
 _MAX_DEPTH = 64  # YAML nesting followed when recording lines (aliases can make cycles)
 
@@ -50,22 +51,23 @@ def load(path_or_name: str | Path, overrides: dict[str, Any] | None = None) -> S
     ``path_or_name`` is an existing file, or the name of a bundled scenario (``"paper"``).
     ``overrides`` maps dotted field paths (``"camera.renderer"``, ``"obstacles[0].speed"``
     or ``"obstacles.0.speed"``) to values, set in the file's data before validation; a dict
-    value is merged into a section, any other value replaces the field.
+    value is merged into a section, any other value replaces the field. The geometric
+    checks run once every field is valid.
     """
     name, text = _read(path_or_name)
-    data, source, problems = _parse(name, text)
+    data, source, entries = _parse(name, text)
     override_locs, override_problems = _apply_overrides(data, overrides or {})
     source = source._replace(overrides=tuple(override_locs))
-    problems += override_problems
+    entries += [(_OVERRIDE_KEY, line) for line in override_problems]
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as err:
-        raise ScenarioError(problems + source.lines_for(_pydantic_problems(err))) from None
-    if problems:
-        raise ScenarioError(problems)
-    geometric = source.lines_for(_geometric_problems(scenario))
-    if geometric:
-        raise ScenarioError(geometric)
+        entries += source.entries(_pydantic_problems(err))
+        scenario = None
+    if scenario is not None and not entries:
+        entries = source.entries(_geometric_problems(scenario))
+    if entries:
+        raise ScenarioError([line for _, line in sorted(entries, key=lambda e: e[0])])
     return scenario
 
 
@@ -187,8 +189,9 @@ class _Source(NamedTuple):
     def line(self, loc: Loc) -> int:
         """The line of a field, else of the nearest section holding it, else 1."""
         for n in range(len(loc), -1, -1):
-            if loc[:n] in self.lines:
-                return self.lines[loc[:n]]
+            for key in (loc[:n], (*loc[: n - 1], str(loc[n - 1])) if n else ()):
+                if key in self.lines:  # a YAML key like ``1:`` is recorded as text
+                    return self.lines[key]
         return 1
 
     def where(self, loc: Loc) -> str:
@@ -196,17 +199,17 @@ class _Source(NamedTuple):
             return "override"
         return f"{self.name}:{self.line(loc)}"
 
-    def lines_for(self, problems: list[Problem]) -> list[str]:
-        """``FILE:LINE: field.path: message (got VALUE)`` lines, file order, overrides last."""
-
-        def key(p: Problem):
+    def entries(self, problems: list[Problem]) -> list[tuple[tuple[bool, int], str]]:
+        """(sort key, ``FILE:LINE: field.path: message (got VALUE)``) for each problem."""
+        out = []
+        for p in problems:
             where = self.where(p.loc)
-            return (where == "override", self.line(p.loc) if where != "override" else 0)
+            key = _OVERRIDE_KEY if where == "override" else (False, self.line(p.loc))
+            out.append((key, f"{where}: {p.line()}"))
+        return out
 
-        return [f"{self.where(p.loc)}: {p.line()}" for p in sorted(problems, key=key)]
 
-
-def _parse(name: str, text: str) -> tuple[dict, _Source, list[str]]:
+def _parse(name: str, text: str) -> tuple[dict, _Source, list[tuple[tuple[bool, int], str]]]:
     """The file's data (a mapping), where its fields are, and its duplicate-key problems."""
     loader = _LineLoader(text)
     try:
@@ -223,26 +226,41 @@ def _parse(name: str, text: str) -> tuple[dict, _Source, list[str]]:
         raise ScenarioError(
             [
                 f"{name}:{loader.lines.get((), 1)}: the top level must be a mapping of sections "
-                f"(name, track, robot, camera, obstacles, physics), not a "
-                f"{_kind(data)} (got {show(data)})"
+                f"({', '.join(Scenario.model_fields)}), not a {_kind(data)} (got {show(data)})"
             ]
         )
     source = _Source(name, loader.lines)
     problems = [
-        f"{name}:{again}: {dotted(loc)}: duplicate key (also on line {first}); keep only one"
+        (
+            (False, again),
+            f"{name}:{again}: {dotted(loc)}: duplicate key (also on line {first}); keep only one",
+        )
         for loc, first, again in loader.duplicates
     ]
     return data, source, problems
 
 
 def _yaml_problem(name: str, err: yaml.YAMLError) -> str:
-    if isinstance(err, yaml.MarkedYAMLError) and (err.problem_mark or err.context_mark):
-        mark = err.problem_mark or err.context_mark
-        text = f"{name}:{mark.line + 1}: YAML syntax error: {err.problem or err.context}"
-        if err.problem and err.context and err.context_mark:
-            text += f" ({err.context}, line {err.context_mark.line + 1})"
-        return text + "; check the indentation, colons and brackets there"
-    return f"{name}: YAML error: {' '.join(str(err).split())}"
+    """One line for a file PyYAML cannot read, at the line it stopped."""
+    mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+    if not isinstance(err, yaml.MarkedYAMLError) or mark is None:
+        return f"{name}: YAML error: {' '.join(str(err).split())}"
+    problem, context = err.problem or "", err.context or ""
+    if isinstance(err, yaml.constructor.ConstructorError):
+        return (
+            f"{name}:{mark.line + 1}: YAML tag not allowed: {problem}; "
+            "scenario files are plain YAML, remove the tag"
+        )
+    if context.startswith("expected"):
+        text = f"{context}, {problem}"
+    elif context and err.context_mark is not None:
+        text = f"{problem} ({context} from line {err.context_mark.line + 1})"
+    else:
+        text = problem or context
+    return (
+        f"{name}:{mark.line + 1}: YAML syntax error: {text}; "
+        "check the indentation, colons, quotes and brackets there"
+    )
 
 
 def _kind(value: object) -> str:
@@ -269,7 +287,11 @@ def parse_path(text: str) -> Loc | None:
 
 
 def _apply_overrides(data: dict, overrides: dict[str, Any]) -> tuple[list[Loc], list[str]]:
-    """Set each override in ``data``; (the paths set, a line per override that cannot be)."""
+    """Set each override in ``data``.
+
+    Returns the paths whose values now come from an override (for a section the override
+    created, the section's path) and a line for each override that cannot be set.
+    """
     locs, problems = [], []
     for key, value in overrides.items():
         loc = parse_path(str(key))
@@ -279,17 +301,20 @@ def _apply_overrides(data: dict, overrides: dict[str, Any]) -> tuple[list[Loc], 
                 f"obstacles[0].speed (got {show(value)})"
             )
             continue
-        error = _set(data, loc, value)
+        error, created = _set(data, loc, value)
         if error is None:
-            locs.append(loc)
+            locs.append(loc if created is None else created)
         else:
             problems.append(f"override: {format_problem(loc, error, value)}")
     return locs, problems
 
 
-def _set(data: Any, loc: Loc, value: Any) -> str | None:
-    """Set ``value`` at ``loc`` in the nested data; the reason it cannot be, or None."""
-    node = data
+def _set(data: Any, loc: Loc, value: Any) -> tuple[str | None, Loc | None]:
+    """Set ``value`` at ``loc`` in the nested data.
+
+    Returns (the reason it cannot be set or None, the path of the first section it created).
+    """
+    node, created = data, None
     for n, part in enumerate(loc):
         last = n == len(loc) - 1
         if isinstance(node, dict):
@@ -297,25 +322,26 @@ def _set(data: Any, loc: Loc, value: Any) -> str | None:
             if last:
                 old = node.get(key)
                 node[key] = _merged(old, value) if isinstance(old, dict) else value
-                return None
+                return None, created
             if node.get(key) is None:
                 if isinstance(loc[n + 1], int):
-                    return f"{dotted(loc[: n + 1])} is not in the file; add it there first"
+                    return f"{dotted(loc[: n + 1])} is not in the file; add it there first", None
                 node[key] = {}
+                created = created or loc[: n + 1]
             node = node[key]
         elif isinstance(node, list):
             if not isinstance(part, int) or part >= len(node):
                 return (
                     f"{dotted(loc[: n + 1])} does not exist ({dotted(loc[:n])} has "
                     f"{len(node)} items); add it to the file first"
-                )
+                ), None
             if last:
                 node[part] = value
-                return None
+                return None, created
             node = node[part]
         else:
-            return f"{dotted(loc[:n])} is a value, not a section (got {show(node)})"
-    return None
+            return f"{dotted(loc[:n])} is a value ({show(node)}), not a section", None
+    return None, created
 
 
 def _merged(old: dict, new: Any) -> Any:
@@ -388,6 +414,7 @@ _TYPES = {
     "model_attributes_type": "must be a section of 'key: value' fields",
     "dict_type": "must be a section of 'key: value' fields",
     "finite_number": "must be a finite number (not .inf or .nan)",
+    "invalid_key": "keys must be names (text)",
 }
 
 

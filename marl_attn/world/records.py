@@ -56,5 +56,6 @@ class GroundTruth:
     nearest_obstacle_side: str
     nearest_obstacle_bearing: float  # [rad] in the robot frame, + left
     nearest_obstacle_index: int  # -1 if none
-    steps: int  # control periods since reset
+    obstacles: tuple  # ((arc length, lateral, speed), ...) of every other robot
+    steps: int  # world steps (control periods, or consultation latencies) since reset
     time: float  # [s] since reset

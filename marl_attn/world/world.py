@@ -88,6 +88,7 @@ class World:
             ("fast", "left", "right", "medium", "slow").index(self.scenario.robot.initial_action)
         ]
         self.steps = 0
+        self.time = 0.0
         self._progress = 0.0
         self._proj = self.track.project(self.pose.x, self.pose.y)
         self._collision, self._collided_with = False, -1
@@ -103,21 +104,29 @@ class World:
 
     def step_wheels(self, wheels: tuple[float, float]) -> Sensing:
         """Hold (left, right) wheel speeds [rad/s] for one control period."""
+        return self.hold(self.dt, wheels)
+
+    def hold(self, duration: float, wheels: tuple[float, float] | None = None) -> Sensing:
+        """Hold ``wheels`` (default: the current ones) for ``duration`` seconds, a whole number
+        of physics steps, and sense; counts as one step of the world."""
         self._check_open()
-        self.wheels = (float(wheels[0]), float(wheels[1]))
-        moved = [o.advance(self.track, self.dt) for o in self.obstacles]
+        if wheels is not None:
+            self.wheels = (float(wheels[0]), float(wheels[1]))
+        moved = [o.advance(self.track, duration) for o in self.obstacles]
         for o, oid, m in zip(self.obstacles, self.obstacle_ids, moved, strict=True):
             if m:
                 scene.place_obstacle(self.client, oid, o.x, o.y, o.yaw)
         if self.dynamic:
-            self._collision, self._collided_with = self._step_dynamic()
+            n = max(1, round(duration / self.scenario.physics.time_step))
+            self._collision, self._collided_with = self._step_dynamic(n)
         else:
-            self._collision, self._collided_with = self._step_kinematic()
+            self._collision, self._collided_with = self._step_kinematic(duration)
         self.steps += 1
+        self.time += duration
         return self._observe()
 
-    def _step_kinematic(self) -> tuple[bool, int]:
-        new = epuck.integrate(self.pose, self.wheels, self.dt)
+    def _step_kinematic(self, duration: float) -> tuple[bool, int]:
+        new = epuck.integrate(self.pose, self.wheels, duration)
         hit = self._contact(new)
         if hit < 0:
             self.pose = new  # the engine's copy is set lazily, by sync(), when it is needed
@@ -134,10 +143,10 @@ class World:
             epuck.set_pose(self.client, self.robot, self.pose)
         self._synced = True
 
-    def _step_dynamic(self) -> tuple[bool, int]:
+    def _step_dynamic(self, substeps: int) -> tuple[bool, int]:
         c = self.client
         hit = -1
-        for _ in range(self.scenario.physics.substeps):
+        for _ in range(substeps):
             epuck.drive_wheels(c, self.robot, self.wheels)
             c.stepSimulation()
             if hit < 0:
@@ -238,8 +247,9 @@ class World:
             nearest_obstacle_side=side,
             nearest_obstacle_bearing=bearing,
             nearest_obstacle_index=idx,
+            obstacles=tuple((o.arc_length, o.lateral, o.speed) for o in self.obstacles),
             steps=self.steps,
-            time=self.steps * self.dt,
+            time=self.time,
         )
 
     # -- lifetime ----------------------------------------------------------------------

@@ -1,0 +1,134 @@
+"""How a motor action is chosen from the agents' decisions (paper Fig. 1).
+
+- Phase 1, :func:`advise`: the advisor's action goes straight through.
+- Phase 2, :func:`max_expertness`: the agent with the highest expertness in the current state
+  wins and its preferred action (the argmax of its belief) runs.
+- Phase 3, :class:`Consultations`: the ACL's mental state within one decision: the beliefs of
+  the LDEs it has consulted, which LDEs those are, and the action mask.
+- Baselines and options: :func:`single_agent` (one agent drives alone, e.g. the full observer)
+  and :func:`product_of_beliefs` (the normalised product of several beliefs).
+
+Beliefs are validated and normalised by :func:`normalise_belief`; an error names the agent.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from marl_attn.task import LDES, MOTOR_ACTIONS
+
+N_MOTOR = len(MOTOR_ACTIONS)
+N_LDES = len(LDES)
+N_ACL_ACTIONS = N_LDES + N_MOTOR  # consult lde 0..6, or motor action 7..11
+
+
+def normalise_belief(agent: str, belief) -> np.ndarray:
+    """A belief over the 5 motor actions as a float64 vector summing to 1.
+
+    Rejects a wrong shape, NaN, infinity or negative values with a message naming the agent;
+    an all-zero belief means no preference and becomes uniform.
+    """
+    b = np.asarray(belief, dtype=np.float64).reshape(-1)
+    if b.shape != (N_MOTOR,):
+        raise ValueError(
+            f"{agent}: belief must have {N_MOTOR} values (fast, left, right, medium, slow), "
+            f"got shape {np.shape(belief)}"
+        )
+    if not np.isfinite(b).all():
+        raise ValueError(f"{agent}: belief has NaN or infinite values: {b.tolist()}")
+    if (b < 0).any():
+        raise ValueError(f"{agent}: belief has negative values: {b.tolist()}")
+    total = b.sum()
+    if total <= 0.0:
+        return np.full(N_MOTOR, 1.0 / N_MOTOR)
+    return b / total
+
+
+def check_expertness(agent: str, expertness) -> float:
+    """Expertness as a finite float (an error names the agent)."""
+    e = np.asarray(expertness, dtype=np.float64).reshape(-1)
+    if e.shape != (1,) or not np.isfinite(e[0]):
+        raise ValueError(f"{agent}: expertness must be one finite number, got {expertness!r}")
+    return float(e[0])
+
+
+def advise(advisor, truth, sensing) -> int:
+    """The advisor's motor action (0..4); an advisor that offers anything else is an error."""
+    act = advisor(truth, sensing)
+    name = getattr(advisor, "name", type(advisor).__name__)
+    try:
+        a = int(act)
+    except (TypeError, ValueError):
+        raise ValueError(f"advisor {name} offered {act!r}, not a motor action 0..4") from None
+    if a != act or not 0 <= a < N_MOTOR:
+        raise ValueError(f"advisor {name} offered {act!r}, not a motor action 0..4")
+    return a
+
+
+def max_expertness(decisions: dict[str, tuple[np.ndarray, float]]) -> tuple[int, str]:
+    """(motor action, winning agent) by the max rule; ties go to the first agent given."""
+    winner, best = None, -np.inf
+    for agent, (_, e) in decisions.items():
+        if e > best:
+            winner, best = agent, e
+    assert winner is not None, "max_expertness needs at least one decision"
+    return int(np.argmax(decisions[winner][0])), winner
+
+
+def single_agent(decisions: dict[str, tuple[np.ndarray, float]], agent: str) -> tuple[int, str]:
+    """(motor action, agent): one agent drives alone."""
+    return int(np.argmax(decisions[agent][0])), agent
+
+
+def product_of_beliefs(beliefs, floor: float = 1e-6) -> np.ndarray:
+    """The normalised product of beliefs (in log space, each value floored at ``floor``)."""
+    logs = np.log(np.maximum(np.asarray(beliefs, dtype=np.float64), floor)).sum(axis=0)
+    logs -= logs.max()
+    p = np.exp(logs)
+    return p / p.sum()
+
+
+def fuse_product(decisions: dict[str, tuple[np.ndarray, float]]) -> tuple[int, str]:
+    """(motor action, 'product'): the argmax of the product of all given beliefs."""
+    return int(np.argmax(product_of_beliefs([b for b, _ in decisions.values()]))), "product"
+
+
+class Consultations:
+    """The ACL's state within one decision (paper eq. 6: the attended LDEs' beliefs, null else).
+
+    ``beliefs``: (7, 5) float32, rows of unattended LDEs zero; ``attended``: (7,) int8 flags;
+    ``mask()``: (12,) int8, consulting an attended LDE is masked; after all seven only motor
+    actions remain. ``forced``: at the start of a decision with a gist, only the gist's
+    consultation is allowed.
+    """
+
+    def __init__(self, gist: int | None):
+        self.gist = gist
+        self.beliefs = np.zeros((N_LDES, N_MOTOR), dtype=np.float32)
+        self.attended = np.zeros(N_LDES, dtype=np.int8)
+        self.count = 0
+        self.new_decision()
+
+    def new_decision(self) -> None:
+        self.beliefs[:] = 0.0
+        self.attended[:] = 0
+        self.count = 0
+
+    @property
+    def forced(self) -> bool:
+        return self.gist is not None and self.count == 0
+
+    def mask(self) -> np.ndarray:
+        m = np.zeros(N_ACL_ACTIONS, dtype=np.int8)
+        if self.forced:
+            m[self.gist] = 1
+            return m
+        m[:N_LDES] = 1 - self.attended
+        m[N_LDES:] = 1
+        return m
+
+    def consult(self, lde: int, belief: np.ndarray) -> None:
+        assert not self.attended[lde], "a masked consultation reached Consultations.consult"
+        self.beliefs[lde] = belief
+        self.attended[lde] = 1
+        self.count += 1
