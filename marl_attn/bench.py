@@ -1,4 +1,4 @@
-"""Benchmarks that print numbers: ``marl-attn bench world``.
+"""Benchmarks that print numbers: ``marl-attn bench world`` and ``marl-attn bench env``.
 
 Times, in one run and on one core: one raw TinyRenderer frame of the scene (52 x 39 by
 default); a full world step with all sensing on the fast path (kinematic drive, analytic
@@ -99,6 +99,81 @@ def bench_world(scenario: str = "paper", steps: int = 2000) -> dict:
     ratio = result["fast_step_over_tiny_frame"]
     verdict = "meets" if ratio <= 0.1 else "MISSES"
     print(f"  fast step / tiny frame = {ratio:.3f} ({verdict} the 0.1 target)")
+    print(json.dumps(result))
+    return result
+
+
+def _fixed_actions(env, rng) -> dict:
+    import numpy as np
+
+    out = {}
+    for agent in env.agents:
+        if agent != "acl":
+            b = rng.random(5).astype(np.float32)
+            out[agent] = {"belief": b / b.sum(), "expertness": rng.random(1).astype(np.float32)}
+    return out
+
+
+def bench_env(scenario: str = "paper", steps: int = 2000) -> dict:
+    """Time the env's own cost over World.step: phase 2 (fusion of 8 decisions) and phase 3
+    (ACL decisions: the gist, one more consultation, a motor action), with fixed agent actions
+    so that no learner is timed. Prints a table and one JSON line; returns the numbers."""
+    import numpy as np
+
+    import marl_attn
+
+    _one_core()
+    long = {
+        "episode.laps": 0,
+        "episode.terminate_on_collision": False,
+        "episode.max_off_road_steps": 10**9,
+        "episode.max_motor_steps": 10**9,
+    }
+    rng = np.random.default_rng(0)
+    result: dict = {"scenario": scenario, "steps": steps}
+    env = marl_attn.parallel_env(scenario, phase=2, fusion="product", overrides=long)
+    try:
+        env.reset(seed=0)
+        acts = _fixed_actions(env, rng)
+        for _ in range(20):
+            env.step(acts)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            env.step(acts)
+        phase2 = (time.perf_counter() - t0) / steps
+        world = env.world
+        world.reset()
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            world.step(0)
+        world_step = (time.perf_counter() - t0) / steps
+        env.reset(seed=0, options={"phase": 3})
+        acts = _fixed_actions(env, rng)
+        plan = [0, 6, 7]  # the gist (MN), IR, then fast
+        t0 = time.perf_counter()
+        for k in range(steps):
+            env.step({**acts, "acl": plan[k % 3]})
+        phase3 = (time.perf_counter() - t0) / steps
+    finally:
+        env.close()
+    result.update(
+        world_ms_per_step=round(world_step * 1e3, 4),
+        phase2_ms_per_step=round(phase2 * 1e3, 4),
+        phase2_env_overhead_ms=round((phase2 - world_step) * 1e3, 4),
+        phase3_ms_per_decision_step=round(phase3 * 1e3, 4),
+        phase3_ms_per_motor_step=round(phase3 * 3e3, 4),
+        phase3_env_overhead_ms_per_motor_step=round((3 * phase3 - world_step) * 1e3, 4),
+    )
+    print(f"scenario {scenario}: World.step {result['world_ms_per_step']:.3f} ms")
+    print(
+        f"  phase 2 env.step {result['phase2_ms_per_step']:.3f} ms "
+        f"(env's own {result['phase2_env_overhead_ms']:.3f} ms)"
+    )
+    print(
+        f"  phase 3 env.step {result['phase3_ms_per_decision_step']:.3f} ms a decision step, "
+        f"{result['phase3_ms_per_motor_step']:.3f} ms a motor step of 3 decision steps "
+        f"(env's own {result['phase3_env_overhead_ms_per_motor_step']:.3f} ms)"
+    )
     print(json.dumps(result))
     return result
 

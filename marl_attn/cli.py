@@ -1,7 +1,8 @@
 """The ``marl-attn`` command line.
 
 Subcommands: ``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
-draws the road and the robot's camera view; ``bench world`` times the world's step.
+draws the road and the robot's camera view; ``bench world`` / ``bench env`` time the world's
+step and the env's own cost over it.
 Errors a user can cause are one line on stderr and exit code 2, never a traceback.
 """
 
@@ -32,8 +33,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--lane", type=int, default=None, help="put the robot on this lane (0 right)")
     s.add_argument("--steps", type=int, default=0, help="drive this many medium steps first")
 
-    b = sub.add_parser("bench", help="time the world (one JSON line at the end)")
-    b.add_argument("target", choices=["world"], help="what to time")
+    b = sub.add_parser("bench", help="time the world or the env (one JSON line at the end)")
+    b.add_argument("target", choices=["world", "env"], help="what to time")
     b.add_argument("--scenario", default="paper", help="bundled name or YAML path")
     b.add_argument("--steps", type=int, default=2000, help="world steps per mode")
     return ap
@@ -62,9 +63,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path}")
             return 0
         if args.command == "bench":
-            from marl_attn.bench import bench_world
+            from marl_attn import bench
 
-            bench_world(args.scenario, steps=args.steps)
+            run = bench.bench_world if args.target == "world" else bench.bench_env
+            if args.steps < 1:
+                raise ValueError(f"--steps must be at least 1, got {args.steps}")
+            run(args.scenario, steps=args.steps)
             return 0
     except ScenarioError as e:
         for line in e.problems:

@@ -22,23 +22,28 @@ N_LDES = len(LDES)
 N_ACL_ACTIONS = N_LDES + N_MOTOR  # consult lde 0..6, or motor action 7..11
 
 
-def normalise_belief(agent: str, belief) -> np.ndarray:
+def normalise_belief(agent: str, belief, high: float = np.inf) -> np.ndarray:
     """A belief over the 5 motor actions as a float64 vector summing to 1.
 
-    Rejects a wrong shape, NaN, infinity or negative values with a message naming the agent;
-    an all-zero belief means no preference and becomes uniform.
+    Rejects a wrong shape, NaN, infinity, negative values or values above ``high`` with a
+    message naming the agent; an all-zero belief means no preference and becomes uniform.
     """
-    b = np.asarray(belief, dtype=np.float64).reshape(-1)
+    b = np.asarray(belief, dtype=np.float64)
     if b.shape != (N_MOTOR,):
-        raise ValueError(
-            f"{agent}: belief must have {N_MOTOR} values (fast, left, right, medium, slow), "
-            f"got shape {np.shape(belief)}"
-        )
-    if not np.isfinite(b).all():
-        raise ValueError(f"{agent}: belief has NaN or infinite values: {b.tolist()}")
-    if (b < 0).any():
-        raise ValueError(f"{agent}: belief has negative values: {b.tolist()}")
-    total = b.sum()
+        b = b.reshape(-1)
+        if b.shape != (N_MOTOR,):
+            raise ValueError(
+                f"{agent}: belief must have {N_MOTOR} values (fast, left, right, medium, slow), "
+                f"got shape {np.shape(belief)}"
+            )
+    total = b.sum()  # NaN or infinity anywhere makes the sum so: one check for both
+    lo, hi = b.min(), b.max()
+    if not (np.isfinite(total) and lo >= 0.0 and hi <= high):
+        if not np.isfinite(b).all():
+            raise ValueError(f"{agent}: belief has NaN or infinite values: {b.tolist()}")
+        if lo < 0.0:
+            raise ValueError(f"{agent}: belief has negative values: {b.tolist()}")
+        raise ValueError(f"{agent}: belief {b.tolist()} has values above {high}")
     if total <= 0.0:
         return np.full(N_MOTOR, 1.0 / N_MOTOR)
     return b / total
@@ -46,10 +51,13 @@ def normalise_belief(agent: str, belief) -> np.ndarray:
 
 def check_expertness(agent: str, expertness) -> float:
     """Expertness as a finite float (an error names the agent)."""
-    e = np.asarray(expertness, dtype=np.float64).reshape(-1)
-    if e.shape != (1,) or not np.isfinite(e[0]):
+    try:
+        (e,) = np.asarray(expertness, dtype=np.float64).reshape(-1).tolist()
+    except (TypeError, ValueError):
+        e = None
+    if e is None or not np.isfinite(e):
         raise ValueError(f"{agent}: expertness must be one finite number, got {expertness!r}")
-    return float(e[0])
+    return e
 
 
 def advise(advisor, truth, sensing) -> int:

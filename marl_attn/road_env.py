@@ -101,7 +101,9 @@ from marl_attn.scenario import Scenario, load_scenario
 from marl_attn.spaces import AGENTS, action_space, full_observation, lde_observation
 from marl_attn.spaces import observation_space as _observation_space
 from marl_attn.task import LDES, MOTOR_ACTIONS, EpisodeEnd, Task
+from marl_attn.world.records import GroundTruth
 
+_TRUTH_FIELDS = tuple(f.name for f in dataclasses.fields(GroundTruth))
 PHASE_AGENTS = {
     1: (*LDES, "full_observer"),
     2: (*LDES, "full_observer"),
@@ -136,14 +138,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         )
         ov = dict(overrides or {})
         ov.update({k.replace("__", "."): v for k, v in dotted.items()})
-        if isinstance(scenario, Scenario):
-            if ov:
-                from marl_attn.scenario_io import apply_overrides
-
-                scenario = apply_overrides(scenario, ov)
-            self.scenario = scenario
-        else:
-            self.scenario = load_scenario(scenario, **ov)
+        self.scenario = load_scenario(scenario, **ov)
         self.phase = _check_phase(phase)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -212,6 +207,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self.ends.reset()
         self.consultations.new_decision()
         self.agents = list(PHASE_AGENTS[self.phase])
+        self._deciders = [a for a in self.agents if a != "acl"]
         info = self._info(
             motor_step=False, motor_action=None, chosen_by=None, reward=None, cost=0.0
         )
@@ -317,7 +313,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             "reward_reason": None if reward is None else reward.reason,
             "perceptual_cost": cost,
             "situation": self.task.situation(w.truth),
-            "truth": dataclasses.asdict(w.truth),
+            "truth": _truth_dict(w.truth),
         }
         self.last_info = info
         return info
@@ -326,6 +322,47 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         """Validate every live agent's action; return {agent: (belief, expertness)}."""
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict keyed by agent id, got {type(actions)}")
+        live = self.agents
+        if len(actions) != len(live) or any(a not in actions for a in live):
+            self._check_keys(actions)
+        deciders = self._deciders
+        try:
+            acts = [actions[a] for a in deciders]
+            beliefs = np.array([a["belief"] for a in acts], dtype=np.float64)
+            expert = np.array([a["expertness"] for a in acts], dtype=np.float64)
+            ok = (
+                len(acts[0]) == 2
+                and all(len(a) == 2 for a in acts)
+                and beliefs.shape == (len(deciders), fz.N_MOTOR)
+                and expert.size == len(deciders)
+            )
+        except (TypeError, ValueError, KeyError, IndexError):
+            ok = False
+        if ok:
+            total = beliefs.sum(axis=1)
+            ok = (
+                np.isfinite(total).all()
+                and beliefs.min() >= 0.0
+                and beliefs.max() <= 1.0 + 1e-6
+                and np.isfinite(expert).all()
+                and expert.min() >= 0.0
+            )
+        if not ok:  # one agent at a time: says which is wrong, or accepts odd shapes
+            decisions = {a: self._check_decision(a, actions[a]) for a in deciders}
+            if "acl" in actions:
+                self._check_acl(actions["acl"])
+            return decisions
+        zero = total <= 0.0
+        if zero.any():
+            beliefs[zero] = 1.0
+            total[zero] = fz.N_MOTOR
+        beliefs /= total[:, None]
+        if "acl" in actions:
+            self._check_acl(actions["acl"])
+        expert = expert.reshape(-1).tolist()
+        return {a: (beliefs[i], expert[i]) for i, a in enumerate(deciders)}
+
+    def _check_keys(self, actions) -> None:
         live = set(self.agents)
         for key in actions:
             if key not in live:
@@ -333,30 +370,24 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
                     "is not an agent" if key not in AGENTS else f"is not live in phase {self.phase}"
                 )
                 raise KeyError(f"action for {key!r}, which {why}; live agents: {self.agents}")
-        decisions = {}
         for agent in self.agents:
             if agent not in actions:
                 raise KeyError(
                     f"no action for {agent!r}; expected one in {self._act_spaces[agent]}"
                 )
-            act = actions[agent]
-            if agent == "acl":
-                self._check_acl(act)
-            else:
-                decisions[agent] = self._check_decision(agent, act)
-        return decisions
 
-    def _check_decision(self, agent, act):
+    def _check_decision(self, agent, act) -> tuple[np.ndarray, float]:
+        """One agent's (belief, expertness), or the error that says what is wrong with it."""
         space = self._act_spaces[agent]
         if not isinstance(act, dict) or set(act) != {"belief", "expertness"}:
             raise ValueError(
                 f"{agent}: action must be a dict with 'belief' and 'expertness', got {act!r}; "
                 f"expected {space}"
             )
-        belief = fz.normalise_belief(agent, act["belief"])
-        raw = np.asarray(act["belief"], dtype=np.float64)
-        if (raw > 1.0 + 1e-6).any():
-            raise ValueError(f"{agent}: belief {raw.tolist()} is outside {space['belief']}")
+        try:
+            belief = fz.normalise_belief(agent, act["belief"], high=1.0 + 1e-6)
+        except ValueError as err:
+            raise ValueError(f"{err}; expected {space['belief']}") from None
         e = fz.check_expertness(agent, act["expertness"])
         if e < 0:
             raise ValueError(f"{agent}: expertness {e} is outside {space['expertness']}")
@@ -400,6 +431,11 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if self._world is not None:
             self._world.close()
             self._world = None
+
+
+def _truth_dict(truth) -> dict:
+    """The ground truth as a plain dict (``dataclasses.asdict`` deep-copies and is slow)."""
+    return {name: getattr(truth, name) for name in _TRUTH_FIELDS}
 
 
 def _check_phase(phase) -> int:

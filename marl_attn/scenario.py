@@ -390,8 +390,9 @@ def bundled_scenarios() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
 
 
-def load_scenario(path_or_name: str | Path = "paper", **overrides) -> Scenario:
-    """Load a scenario from a YAML file or by bundled name, validated and frozen.
+def load_scenario(path_or_name: str | Path | Scenario = "paper", **overrides) -> Scenario:
+    """Load a scenario from a YAML file or by bundled name, validated and frozen (a Scenario
+    given with overrides is re-validated with them).
 
     ``overrides`` are dotted field paths, e.g. ``load_scenario("paper", **{"camera.renderer":
     "pybullet"})``, applied before validation so they are checked like the file.

@@ -45,17 +45,24 @@ _MAX_DEPTH = 64  # YAML nesting followed when recording lines (aliases can make 
 
 
 # -- public ------------------------------------------------------------------------------
-def load(path_or_name: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+def load(path_or_name: str | Path | Scenario, overrides: dict[str, Any] | None = None) -> Scenario:
     """Read, override, validate and check a scenario; raise :class:`ScenarioError` if not usable.
 
-    ``path_or_name`` is an existing file, or the name of a bundled scenario (``"paper"``).
+    ``path_or_name`` is an existing file, the name of a bundled scenario (``"paper"``), or a
+    :class:`Scenario` (returned as it is without overrides, else re-validated with them).
     ``overrides`` maps dotted field paths (``"camera.renderer"``, ``"obstacles[0].speed"``
     or ``"obstacles.0.speed"``) to values, set in the file's data before validation; a dict
     value is merged into a section, any other value replaces the field. The geometric
     checks run once every field is valid.
     """
-    name, text = _read(path_or_name)
-    data, source, entries = _parse(name, text)
+    if isinstance(path_or_name, Scenario):
+        if not overrides:
+            return path_or_name
+        name = f"scenario {path_or_name.name!r}"
+        data, source, entries = path_or_name.model_dump(mode="json"), _Source(name, {}), []
+    else:
+        name, text = _read(path_or_name)
+        data, source, entries = _parse(name, text)
     override_locs, override_problems = _apply_overrides(data, overrides or {})
     source = source._replace(overrides=tuple(override_locs))
     entries += [(_OVERRIDE_KEY, line) for line in override_problems]

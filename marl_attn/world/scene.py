@@ -58,7 +58,12 @@ def ground_texture(track: Track) -> Path:
 
 def build_ground(client, track: Track) -> tuple[int, int]:
     """Add the textured ground (visual only) and the collision plane; return both ids."""
-    x0, y0, x1, y1 = track.bounds
+    x0, y0, _, _ = track.bounds
+    # The texture is the whole raster, whose whole cells reach up to one cell past the
+    # bounds: span the mesh over the raster's own extent so texels land on their cells.
+    rows, cols = track.raster.shape
+    x1 = x0 + cols * track.spec.resolution
+    y1 = y0 + rows * track.spec.resolution
     nx = max(1, math.ceil((x1 - x0) / TILE))
     ny = max(1, math.ceil((y1 - y0) / TILE))
     xs = np.linspace(x0, x1, nx + 1)

@@ -1,0 +1,86 @@
+# A longer, gently curving road (12.5 m) crowded with five passive E-pucks moving along
+# their lanes: three slow ones on the right lane and two faster ones on the left (the
+# overtaking) lane, so the robot meets traffic in both lanes. Units: metres, seconds, radians.
+#
+# Obstacles do not interact with each other (world/obstacles.py), so the ones that share a
+# lane share a speed and keep their gaps; the lanes differ. The robot's "fast" action is
+# 6.28 rad/s x 0.02 m = 0.126 m/s, "medium" 0.084 m/s: it can overtake both lanes' traffic.
+name: crowded
+description: >
+  Longer road with gentle curves of both directions and five moving passive E-pucks, three
+  slow ones in the right lane and two faster ones in the left lane.
+seed: 0
+track:
+  control_points:
+    # bottom, heading east: the start and a long straight
+    - [0.00, 0.00]
+    - [0.70, 0.00]
+    - [1.31, 0.00]
+    # a gentle bump into the loop
+    - [1.50, 0.02]
+    - [1.62, 0.06]
+    - [1.80, 0.09]
+    - [1.98, 0.06]
+    - [2.10, 0.02]
+    - [2.25, 0.00]
+    # the first corner (left)
+    - [2.65, 0.00]
+    - [3.10, 0.00]
+    - [3.42, 0.13]
+    - [3.55, 0.45]
+    # the right side, heading north: a bump out of the loop
+    - [3.55, 0.73]
+    - [3.58, 0.88]
+    - [3.65, 1.03]
+    - [3.71, 1.26]
+    - [3.65, 1.50]
+    - [3.58, 1.64]
+    - [3.55, 1.80]
+    - [3.55, 2.08]
+    # the second corner
+    - [3.42, 2.40]
+    - [3.10, 2.53]
+    # top, heading west: a bump out of the loop (right, left, right)
+    - [2.70, 2.53]
+    - [2.53, 2.59]
+    - [2.40, 2.70]
+    - [2.09, 2.83]
+    - [1.79, 2.70]
+    - [1.66, 2.59]
+    - [1.49, 2.53]
+    # the top straight
+    - [1.09, 2.53]
+    - [0.54, 2.53]
+    # the third corner
+    - [0.00, 2.53]
+    - [-0.32, 2.40]
+    - [-0.45, 2.08]
+    # the left side, heading south: a bump into the loop
+    - [-0.45, 1.81]
+    - [-0.43, 1.68]
+    - [-0.39, 1.56]
+    - [-0.36, 1.38]
+    - [-0.39, 1.19]
+    - [-0.43, 1.08]
+    - [-0.45, 0.91]
+    # the last corner back to the start
+    - [-0.45, 0.45]
+    - [-0.29, 0.16]
+  lane_width: 0.11
+  line_width: 0.012
+  centre_line: dashed
+robot:
+  start: {arc_length: 0.0, lane: 0}
+  ir_noise: true
+obstacles:
+  # the right lane: slow traffic, 0.03 m/s
+  - {arc_length: 1.2, lane: 0, speed: 0.03}
+  - {arc_length: 5.2, lane: 0, speed: 0.03}
+  - {arc_length: 9.0, lane: 0, speed: 0.03}
+  # the left lane: faster traffic, 0.06 m/s
+  - {arc_length: 3.0, lane: 1, speed: 0.06}
+  - {arc_length: 7.4, lane: 1, speed: 0.06}
+physics:
+  drive: kinematic
+  time_step: 0.004166666666666667
+  control_period: 0.2
