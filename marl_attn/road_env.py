@@ -48,7 +48,8 @@ the current decision, zeros otherwise (paper eq. 6).
 
 ## Phases
 1. The advisor drives (a scripted expert on ground truth by default; any callable
-   `advisor(truth, sensing) -> 0..4`). Every step is a motor step.
+   `advisor(truth, sensing) -> 0..4`, given the world by `advisor.attach(world)` if it has
+   that method, and `advisor.reset()` at every reset). Every step is a motor step.
 2. No advisor: the fusion rule picks the motor action from the live agents' decisions: the
    agent of maximum expertness runs its preferred action (`fusion="max_expertness"`), or the
    product of all beliefs (`"product"`), or one agent alone (an agent id, e.g.
@@ -186,6 +187,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             from marl_attn.world.world import World
 
             self._world = World(self.scenario, seed=self._seed, gui=self.render_mode == "human")
+            if hasattr(self._advisor, "attach"):
+                self._advisor.attach(self._world)  # e.g. the keyboard advisor needs the GUI
         return self._world
 
     @property
