@@ -297,8 +297,23 @@ class PyBulletRenderer:
         return rgb, np.reshape(np.asarray(seg), (m.height, m.width))
 
     def render(self, x: float, y: float, yaw: float, boxes: list[Box] | None = None) -> np.ndarray:
-        """(H, W) uint8 class map; ``boxes`` is ignored (the scene holds the obstacles)."""
+        """(H, W) uint8 class map of the scene's frame.
+
+        TinyRenderer culls back faces, so a lens inside another robot's red box (a robot
+        pressed against another one) would see through it; every ray starts inside the box
+        then, so the camera sees only the box: ``boxes`` is used for that test alone.
+        """
+        if boxes and any(_inside(self.model.lens_world(x, y, yaw), b) for b in boxes):
+            return np.full((self.model.height, self.model.width), OBSTACLE, dtype=np.uint8)
         rgb, seg = self.frame(x, y, yaw)
         classes = classify_rgb(rgb)
         classes[seg < 0] = SKY
         return classes
+
+
+def _inside(lens: tuple[float, float, float], b) -> bool:
+    """Whether a point lies inside a box (x, y, yaw, half_size, height)."""
+    c, s = math.cos(b.yaw), math.sin(b.yaw)
+    dx, dy = lens[0] - b.x, lens[1] - b.y
+    u, v = c * dx + s * dy, -s * dx + c * dy
+    return abs(u) <= b.half_size and abs(v) <= b.half_size and 0.0 <= lens[2] <= b.height

@@ -49,6 +49,21 @@ MAX_RAW = 4095.0
 SENSOR_REACH = float(np.hypot(SENSORS[:, 0], SENSORS[:, 1]).max())
 
 
+def _ray_circle(start, end, client, body: int, radius: float, fallback: float) -> float:
+    """[m] from ``start`` along the ray to the circle of ``body``'s cylinder (or fallback)."""
+    (cx, cy, _), _ = client.getBasePositionAndOrientation(body)
+    dx, dy = end[0] - start[0], end[1] - start[1]
+    n = math.hypot(dx, dy)
+    dx, dy = dx / n, dy / n
+    ox, oy = start[0] - cx, start[1] - cy
+    b = ox * dx + oy * dy
+    disc = b * b - (ox * ox + oy * oy - radius * radius)
+    if disc < 0.0:
+        return fallback  # a grazing ray Bullet counted as a hit
+    t = -b - math.sqrt(disc)
+    return t if 0.0 <= t <= RANGE else fallback
+
+
 def reflection_factor(red: float, roughness: float = 0.0, occlusion: float = 0.0) -> float:
     """Webots' reflection factor of a surface."""
     return 0.2 + 0.8 * red * (1.0 - 0.5 * roughness) * (1.0 - 0.5 * occlusion)
@@ -69,6 +84,8 @@ class IRSensors:
         self.noise = noise
         self.rng = rng
         self.factors: dict[int, float] = {}  # body id -> reflection factor (default 1)
+        # body id -> radius [m] of a vertical cylinder whose distance is computed exactly
+        self.cylinders: dict[int, float] = {}
         rad = np.radians(SENSORS[:, 2])
         self._local = SENSORS[:, :2]
         self._dirs = np.stack([np.cos(rad), np.sin(rad)], axis=1)
@@ -87,8 +104,16 @@ class IRSensors:
             )
             dist = np.full(8, np.inf)
             for i, h in enumerate(hits):
-                if h[0] >= 0 and h[0] != self.robot:
-                    dist[i] = h[2] * RANGE / self.factors.get(h[0], 1.0)
+                body = h[0]
+                if body < 0 or body == self.robot:
+                    continue
+                d = h[2] * RANGE
+                radius = self.cylinders.get(body)
+                if radius is not None:
+                    # Bullet's ray test meets a convex cylinder a few mm off at oblique
+                    # incidence; the body is a known circle, so take the exact distance.
+                    d = _ray_circle(start[i], end[i], self.client, body, radius, d)
+                dist[i] = d / self.factors.get(body, 1.0)
             value, frac = lookup(dist)
         else:
             value, frac = self._idle

@@ -68,6 +68,7 @@ class World:
             self.renderer = AnalyticRenderer(self.camera, self.track)
         self.rng = np.random.default_rng(scenario.seed if seed is None else seed)
         self.ir = IRSensors(c, self.robot, scenario.robot.ir_noise, self.rng)
+        self.ir.cylinders = {oid: epuck.BODY_RADIUS for oid in self.obstacle_ids}
         self.reset(seed)
 
     # -- episode -----------------------------------------------------------------------
