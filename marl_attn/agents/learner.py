@@ -1,0 +1,370 @@
+"""The Bayesian action-based soft partitioning learner (the paper's appendix, its ref. [5]).
+
+The perceptual space is softly partitioned by an incremental Gaussian mixture
+(:mod:`marl_attn.agents.mixture`); each component j carries association evidence W[j, i]
+for each action i, so that P(M_j | a_i) = W[j, i] / sum_j W[j, i]. The belief is the paper's
+eq. (9), computed in log space:
+
+    P(a_i | X) = P(a_i) sum_j P(X | M_j) P(M_j | a_i) / sum_k P(a_k) sum_j P(X | M_j) P(M_j | a_k)
+
+A Kalman TD critic (:mod:`marl_attn.agents.critic`) over the features phi(X) = P(M_j | X)
+turns each transition into a TD error delta with variance S, and the update weight
+u = tanh(delta / sqrt(S)) in (-1, 1) says how much better or worse than expected the action
+went: u >= 0 adds eta * u * h to the action's column (success), u < 0 shrinks it and spreads
+eta * |u| * h / (A - 1) over the other actions (a failure is evidence for the alternatives).
+A demonstrated action (:meth:`imitate`, or ``update(..., demonstrated=True)``) counts with
+u = 1: the on-policy TD errors of an advisor's actions average zero, so without this the
+demonstration teaches nothing (reference/learner.md, round 1).
+
+Expertness (the paper's footnote 3: visited enough, and rewarded in accordance with the
+visits), from the components responsible for the state:
+
+    E(X) = sum_j h_j(X) * n_j / (n_j + n0) * exp(rbar_j / r_scale)
+
+with n_j the component's soft visit count, rbar_j <= 0 its soft mean reward (rewards here are
+punishments) and h_j(X) = P(M_j | X). E lies in [0, 1).
+
+The prior P(a) is ``prior="tempered"`` (default: proportional to (N_a + 1) ** prior_power, N_a
+the action evidence; a square root keeps a frequent action from taking every belief),
+``"evidence"`` (prior_power 1) or ``"uniform"``. Exploration: ``act`` samples from
+belief ** (1 / tau) (``exploration="temperature"``) or is epsilon-greedy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from marl_attn.agents.critic import KalmanCritic
+from marl_attn.agents.mixture import Mixture
+
+FORMAT = "marl_attn.learner/1"
+
+
+@dataclass(frozen=True)
+class LearnerParams:
+    """Hyperparameters of :class:`BayesianPartitionLearner` (defaults after the prototype)."""
+
+    k_max: int = 120  # components at most
+    sigma0: float = 0.05  # initial standard deviation of a new component (inputs in [0, 1])
+    beta: float = 0.05  # novelty: a point beyond the chi2(dim) 1 - beta quantile is novel
+    var_floor: float = 1e-5  # smallest variance of a component
+    gamma: float = 0.9  # discount of the critic
+    eta: float = 0.5  # association learning rate
+    eps_w: float = 1e-3  # smallest association evidence
+    prior: str = "tempered"  # "tempered", "evidence" or "uniform"
+    prior_power: float = 0.5  # exponent of the tempered prior
+    kp0: float = 10.0  # critic: initial weight variance
+    kq: float = 1e-4  # critic: process noise
+    kr: float = 0.5  # critic: observation noise
+    critic_mode: str = "auto"  # "full", "diagonal", or "auto" (full up to 128 components)
+    critic_backend: str = "fast"  # "fast" or "filterpy"
+    prune: bool = False  # drop old, light components
+    prune_age: float = 0.0  # prune after this many updates (0: 2 * dim)
+    prune_mass: float = 0.0  # prune below this soft mass (0: dim + 1)
+    prune_keep: int = 8  # never prune below this many components
+    exploration: str = "temperature"  # "temperature" or "epsilon"
+    tau: float = 1.0  # sampling temperature
+    epsilon: float = 0.1  # epsilon-greedy probability of a random action
+    expert_n0: float = 5.0  # expertness: visits for half confidence
+    expert_r_scale: float = 1.0  # expertness: reward scale of exp(rbar / r_scale)
+    split: bool = True  # a well-rewarded action the belief disagrees with starts a component
+    split_scale: float = 0.5  # such a component starts with sigma0 * split_scale
+
+    def __post_init__(self):
+        checks = {
+            "k_max": self.k_max >= 1,
+            "sigma0": self.sigma0 > 0,
+            "beta": 0 < self.beta < 1,
+            "gamma": 0 <= self.gamma <= 1,
+            "eta": self.eta > 0,
+            "eps_w": self.eps_w > 0,
+            "prior": self.prior in ("tempered", "evidence", "uniform"),
+            "prior_power": self.prior_power >= 0,
+            "critic_mode": self.critic_mode in ("auto", "full", "diagonal"),
+            "critic_backend": self.critic_backend in ("fast", "filterpy"),
+            "exploration": self.exploration in ("temperature", "epsilon"),
+            "tau": self.tau > 0,
+            "epsilon": 0 <= self.epsilon <= 1,
+            "expert_n0": self.expert_n0 > 0,
+            "expert_r_scale": self.expert_r_scale > 0,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(
+                "bad learner hyperparameters: "
+                + ", ".join(f"{k}={getattr(self, k)!r}" for k in bad)
+            )
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+class BayesianPartitionLearner:
+    """Soft partitioning of [0, 1]^dim guided by reinforcement, beliefs by eq. (9)."""
+
+    def __init__(self, dim: int, n_actions: int, seed: int | None = 0, **hyperparameters):
+        unknown = set(hyperparameters) - set(LearnerParams.names())
+        if unknown:
+            raise TypeError(
+                f"unknown learner hyperparameters {sorted(unknown)}; "
+                f"known: {', '.join(LearnerParams.names())}"
+            )
+        self.p = LearnerParams(**hyperparameters)
+        self.dim, self.n_actions, self.seed = dim, n_actions, seed
+        p = self.p
+        self.mix = Mixture(dim, p.k_max, p.sigma0, p.beta, p.var_floor)
+        mode = p.critic_mode
+        if mode == "auto":
+            mode = "full" if p.k_max <= 128 else "diagonal"
+        self.critic = KalmanCritic(
+            p.k_max, p.gamma, p.kp0, p.kq, p.kr, mode=mode, backend=p.critic_backend
+        )
+        self.W = np.full((p.k_max, n_actions), p.eps_w)
+        self.N = np.zeros(n_actions)  # action evidence
+        self.rsum = np.zeros(p.k_max)  # soft reward sums per component (expertness)
+        self.tau, self.epsilon = p.tau, p.epsilon
+        self.rng = np.random.default_rng(seed)
+        self.updates = 0
+        self._prune_age = p.prune_age or 2.0 * dim
+        self._prune_mass = p.prune_mass or dim + 1.0
+
+    # -- inference -----------------------------------------------------------------------
+    def _x(self, x) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64).reshape(-1)
+        if x.shape != (self.dim,):
+            raise ValueError(f"input must have {self.dim} values, got shape {x.shape}")
+        if not np.isfinite(x).all():
+            raise ValueError(f"input has NaN or infinite values: {x.tolist()}")
+        return x
+
+    def log_prior(self) -> np.ndarray:
+        if self.p.prior == "uniform":
+            lp = np.zeros(self.n_actions)
+        else:
+            power = 1.0 if self.p.prior == "evidence" else self.p.prior_power
+            lp = power * np.log(self.N + 1.0)
+        return lp - _logsumexp(lp)
+
+    def _log_belief(self, logd: np.ndarray) -> np.ndarray:
+        n = self.mix.n
+        lp = self.log_prior()
+        if n == 0:
+            return lp
+        W = self.W[:n]
+        log_assoc = np.log(W) - np.log(W.sum(axis=0))  # log P(M_j | a_i)
+        m = logd[:, None] + log_assoc
+        top = m.max(axis=0)
+        loglik = top + np.log(np.exp(m - top).sum(axis=0))  # log sum_j P(X|M_j) P(M_j|a_i)
+        lb = lp + loglik
+        return lb - _logsumexp(lb)
+
+    def belief(self, x) -> np.ndarray:
+        """P(a | x) over the actions (eq. 9), a distribution for any finite input."""
+        x = self._x(x)
+        logd = self.mix.log_density(x) if self.mix.n else np.zeros(0)
+        return np.exp(self._log_belief(logd))
+
+    def act(self, x, greedy: bool = False, mask=None) -> int:
+        """An action: greedy argmax of the belief, or explored (temperature or epsilon)."""
+        b = self.belief(x)
+        if mask is not None:
+            mask = np.asarray(mask, dtype=bool)
+            if not mask.any():
+                raise ValueError("act: the mask allows no action")
+            b = np.where(mask, b, 0.0)
+            if b.sum() <= 0:
+                b = mask / mask.sum()
+            else:
+                b = b / b.sum()
+        if greedy:
+            return int(np.argmax(b))
+        if self.p.exploration == "epsilon":
+            if self.rng.random() < self.epsilon:
+                allowed = np.flatnonzero(b > 0) if mask is None else np.flatnonzero(mask)
+                return int(self.rng.choice(allowed))
+            return int(np.argmax(b))
+        logits = np.log(np.maximum(b, 1e-300)) / self.tau
+        logits -= logits.max()
+        pr = np.exp(logits) * (b > 0)
+        return int(self.rng.choice(self.n_actions, p=pr / pr.sum()))
+
+    def responsibilities(self, x) -> np.ndarray:
+        x = self._x(x)
+        return self.mix.responsibilities(x) if self.mix.n else np.zeros(0)
+
+    def value(self, x) -> float:
+        """The critic's V(x)."""
+        h = self.responsibilities(x)
+        return self.critic.value(h) if len(h) else 0.0
+
+    def expertness(self, x) -> float:
+        """E(x) = sum_j h_j(x) * n_j / (n_j + n0) * exp(rbar_j / r_scale), in [0, 1)."""
+        h = self.responsibilities(x)
+        if not len(h):
+            return 0.0
+        n = self.mix.n
+        visits = self.mix.sp[:n]
+        rbar = np.minimum(self.rsum[:n] / np.maximum(visits, 1e-12), 0.0)
+        e = visits / (visits + self.p.expert_n0) * np.exp(rbar / self.p.expert_r_scale)
+        return float(h @ e)
+
+    # -- learning ------------------------------------------------------------------------
+    def _absorb(self, x: np.ndarray, a: int | None = None) -> np.ndarray:
+        """Novelty test, responsibilities and density update; returns h (n,).
+
+        With ``a`` (an action that went well), a point where the current greedy choice is
+        another action also starts a component (``split``): the partition grows finer where
+        the action changes, which is what action-based partitioning is for.
+        """
+        added, d2 = self.mix.maybe_add(x)
+        if (
+            not added
+            and a is not None
+            and self.p.split
+            and self.mix.n < self.mix.k_max
+            and int(np.argmax(self._log_belief(self.mix.log_density(x, d2)))) != a
+        ):
+            added, d2 = self.mix.add(x, self.p.sigma0 * self.p.split_scale), np.append(d2, 0.0)
+        h = self.mix.responsibilities(x, self.mix.log_density(x, d2))
+        self.mix.update(x, h)
+        return h
+
+    def _associate(self, h: np.ndarray, a: int, u: float) -> None:
+        n = len(h)
+        p = self.p
+        if u >= 0.0:
+            self.W[:n, a] += p.eta * u * h
+            self.N[a] += p.eta * u
+        else:
+            g = p.eta * (-u) * h
+            col = self.W[:n, a]
+            np.maximum(col * (1.0 - g), p.eps_w, out=col)
+            self.W[:n, a] = col
+            if self.n_actions > 1:
+                spread = (g / (self.n_actions - 1))[:, None]
+                others = np.ones(self.n_actions, dtype=bool)
+                others[a] = False
+                self.W[:n, others] += spread
+
+    def imitate(self, x, a: int) -> None:
+        """A demonstrated action counts as full positive evidence (u = 1) at x."""
+        x = self._x(x)
+        self._check_action(a)
+        h = self._absorb(x, a)
+        self._associate(h, a, 1.0)
+        self._after_update()
+
+    def update(
+        self,
+        x,
+        a: int,
+        r: float,
+        x_next,
+        done: bool,
+        mask_next=None,
+        demonstrated: bool = False,
+    ) -> float:
+        """Learn from one transition; returns the TD error.
+
+        ``mask_next`` is accepted for the agent protocol (a state-value critic needs no max
+        over next actions). ``demonstrated``: the action was the advisor's, so it counts with
+        u = 1 whatever the TD error.
+        """
+        x = self._x(x)
+        self._check_action(a)
+        r = float(r)
+        if not math.isfinite(r):
+            raise ValueError(f"reward must be finite, got {r}")
+        h = self._absorb(x)
+        n = len(h)
+        h_next = None
+        if not done:
+            xn = self._x(x_next)
+            h_next = self.mix.responsibilities(xn)
+        delta, s = self.critic.td(h, r, h_next)
+        u = 1.0 if demonstrated else math.tanh(delta / math.sqrt(max(s, 1e-12)))
+        self._associate(h, a, u)
+        self.rsum[:n] += h * r
+        self._after_update()
+        return delta
+
+    def _after_update(self) -> None:
+        self.updates += 1
+        p = self.p
+        if p.prune and self.mix.n > p.prune_keep:
+            old_n = self.mix.n
+            order = self.mix.prune(self._prune_age, self._prune_mass, p.prune_keep)
+            if order is not None:
+                n = self.mix.n
+                self.W[:old_n] = self.W[order]
+                self.W[n:] = p.eps_w
+                self.rsum[:old_n] = self.rsum[order]
+                self.rsum[n:] = 0.0
+                self.critic.permute(order, n)
+
+    def _check_action(self, a) -> None:
+        if not (isinstance(a, int | np.integer) and 0 <= int(a) < self.n_actions):
+            raise ValueError(f"action must be an integer in 0..{self.n_actions - 1}, got {a!r}")
+
+    # -- persistence ---------------------------------------------------------------------
+    def save(self, path) -> Path:
+        """Write everything (parameters, mixture, association, critic, RNG) atomically."""
+        path = Path(path)
+        meta = {
+            "format": FORMAT,
+            "dim": self.dim,
+            "n_actions": self.n_actions,
+            "seed": self.seed,
+            "params": asdict(self.p),
+            "tau": self.tau,
+            "epsilon": self.epsilon,
+            "updates": self.updates,
+            "rng": self.rng.bit_generator.state,
+        }
+        arrays = {f"mix_{k}": v for k, v in self.mix.state().items()}
+        arrays.update({f"critic_{k}": v for k, v in self.critic.state().items()})
+        arrays.update(W=self.W, N=self.N, rsum=self.rsum)
+        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+        save_npz_atomic(path, arrays)
+        return path
+
+    @classmethod
+    def load(cls, path) -> BayesianPartitionLearner:
+        """A learner that behaves exactly as the saved one (same beliefs, same RNG stream)."""
+        path = Path(path)
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(bytes(z["meta"]).decode())
+            if meta.get("format") != FORMAT:
+                raise ValueError(f"{path}: not a learner file ({meta.get('format')!r})")
+            lr = cls(meta["dim"], meta["n_actions"], seed=meta["seed"], **meta["params"])
+            lr.mix.set_state({k[4:]: z[k] for k in z.files if k.startswith("mix_")})
+            lr.critic.set_state({k[7:]: z[k] for k in z.files if k.startswith("critic_")})
+            lr.W[:] = z["W"]
+            lr.N[:] = z["N"]
+            lr.rsum[:] = z["rsum"]
+        lr.tau, lr.epsilon, lr.updates = meta["tau"], meta["epsilon"], meta["updates"]
+        lr.rng.bit_generator.state = meta["rng"]
+        return lr
+
+
+def save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez`` to a temporary file beside ``path``, then rename it over ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _logsumexp(v: np.ndarray) -> float:
+    m = v.max()
+    return float(m + np.log(np.exp(v - m).sum()))

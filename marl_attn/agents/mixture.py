@@ -1,0 +1,147 @@
+"""An incremental Gaussian mixture with diagonal covariances (after Heinen & Engel's IGMN).
+
+Components live in preallocated arrays of ``k_max`` slots; slots ``0 .. n-1`` are in use.
+All per-component work is vectorised over the used slots.
+
+- Novelty: a point whose smallest squared Mahalanobis distance exceeds the chi-square
+  quantile ``chi2(dim).ppf(1 - beta)`` starts a new component (mean = the point, variances
+  ``sigma0**2``), while there is room; at the cap the nearest components absorb it.
+- Update (exact weighted form): with h_j the responsibility and w_j = h_j / sp_j after
+  sp_j += h_j, d = x - mu_j: mu_j += w_j d and var_j = (1 - w_j)(var_j + w_j d**2), floored at
+  ``var_floor``. This keeps every variance positive for any w_j in [0, 1].
+- Pruning (optional): components older than ``prune_age`` updates with a soft mass below
+  ``prune_mass`` are dropped, never below ``prune_keep`` components; the caller is told which
+  slots moved so that parallel arrays (association, critic) stay aligned.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.stats import chi2
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+class Mixture:
+    """Diagonal Gaussian mixture over [0, 1]^dim with a fixed capacity."""
+
+    def __init__(
+        self,
+        dim: int,
+        k_max: int = 64,
+        sigma0: float = 0.05,
+        beta: float = 0.05,
+        var_floor: float = 1e-5,
+    ):
+        if dim < 1 or k_max < 1 or sigma0 <= 0 or not 0 < beta < 1 or var_floor <= 0:
+            raise ValueError(
+                f"Mixture needs dim >= 1, k_max >= 1, sigma0 > 0, 0 < beta < 1, var_floor > 0; "
+                f"got dim={dim}, k_max={k_max}, sigma0={sigma0}, beta={beta}, "
+                f"var_floor={var_floor}"
+            )
+        self.dim, self.k_max = dim, k_max
+        self.sigma0, self.beta, self.var_floor = sigma0, beta, var_floor
+        self.threshold = float(chi2(dim).ppf(1.0 - beta))
+        self.mu = np.zeros((k_max, dim))
+        self.var = np.full((k_max, dim), sigma0**2)
+        self.sp = np.zeros(k_max)  # soft mass (sum of responsibilities)
+        self.age = np.zeros(k_max)  # updates since creation
+        self.n = 0
+        self.created = 0  # components ever created
+        self.pruned = 0
+
+    # -- densities -----------------------------------------------------------------------
+    def mahalanobis2(self, x: np.ndarray) -> np.ndarray:
+        """(n,) squared Mahalanobis distances of x to the used components."""
+        n = self.n
+        d = x - self.mu[:n]
+        return (d * d / self.var[:n]).sum(axis=1)
+
+    def log_density(self, x: np.ndarray, d2: np.ndarray | None = None) -> np.ndarray:
+        """(n,) log N(x; mu_j, diag var_j) of the used components."""
+        n = self.n
+        if d2 is None:
+            d2 = self.mahalanobis2(x)
+        return -0.5 * (d2 + np.log(self.var[:n]).sum(axis=1) + self.dim * LOG_2PI)
+
+    def responsibilities(self, x: np.ndarray, logd: np.ndarray | None = None) -> np.ndarray:
+        """(n,) P(M_j | x), proportional to N(x; M_j) * sp_j (log-sum-exp, never raw exp)."""
+        if logd is None:
+            logd = self.log_density(x)
+        lw = logd + np.log(np.maximum(self.sp[: self.n], 1e-12))
+        lw -= lw.max()
+        h = np.exp(lw)
+        return h / h.sum()
+
+    # -- learning ------------------------------------------------------------------------
+    def maybe_add(self, x: np.ndarray) -> tuple[bool, np.ndarray]:
+        """Add a component at x if x is novel and there is room; returns (added, d2)."""
+        d2 = self.mahalanobis2(x)
+        if self.n == 0 or (self.n < self.k_max and d2.min() > self.threshold):
+            self.add(x)
+            return True, np.append(d2, 0.0)
+        return False, d2
+
+    def add(self, x: np.ndarray, sigma: float | None = None) -> bool:
+        """Start a component at x (caller checks there is room); returns True."""
+        assert self.n < self.k_max, "Mixture.add beyond k_max"
+        j = self.n
+        self.mu[j] = x
+        self.var[j] = (self.sigma0 if sigma is None else sigma) ** 2
+        self.sp[j] = 1.0
+        self.age[j] = 0.0
+        self.n += 1
+        self.created += 1
+        return True
+
+    def update(self, x: np.ndarray, h: np.ndarray) -> None:
+        """Move every used component towards x by its responsibility (exact weighted form)."""
+        n = self.n
+        self.sp[:n] += h
+        self.age[:n] += 1.0
+        w = (h / self.sp[:n])[:, None]
+        d = x - self.mu[:n]
+        self.mu[:n] += w * d
+        var = (1.0 - w) * (self.var[:n] + w * d * d)
+        np.maximum(var, self.var_floor, out=var)
+        self.var[:n] = var
+
+    def prune(self, age: float, mass: float, keep: int) -> np.ndarray | None:
+        """Drop old light components (never below ``keep``); returns the new order of the old
+        slots (``order[i]`` = old slot now at i) or None if nothing was dropped."""
+        n = self.n
+        drop = (self.age[:n] > age) & (self.sp[:n] < mass)
+        if not drop.any() or n - int(drop.sum()) < keep:
+            excess = n - keep
+            if excess <= 0 or not drop.any():
+                return None
+            # Drop only the lightest of the candidates, down to ``keep`` components.
+            cand = np.flatnonzero(drop)
+            cand = cand[np.argsort(self.sp[cand])][:excess]
+            drop = np.zeros(n, dtype=bool)
+            drop[cand] = True
+        order = np.r_[np.flatnonzero(~drop), np.flatnonzero(drop)]
+        for arr in (self.mu, self.var, self.sp, self.age):
+            arr[:n] = arr[order]
+        self.n = int((~drop).sum())
+        self.pruned += int(drop.sum())
+        return order
+
+    # -- persistence ---------------------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        return {
+            "mu": self.mu,
+            "var": self.var,
+            "sp": self.sp,
+            "age": self.age,
+            "counts": np.array([self.n, self.created, self.pruned]),
+        }
+
+    def set_state(self, st: dict[str, np.ndarray]) -> None:
+        self.mu[:] = st["mu"]
+        self.var[:] = st["var"]
+        self.sp[:] = st["sp"]
+        self.age[:] = st["age"]
+        self.n, self.created, self.pruned = (int(v) for v in st["counts"])
