@@ -1,0 +1,226 @@
+"""The Bayesian partition learner: what it learns, with numbers, and its invariants."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from marl_attn.agents.critic import KalmanCritic
+from marl_attn.agents.learner import BayesianPartitionLearner
+from marl_attn.agents.mixture import Mixture
+
+# -- what it learns --------------------------------------------------------------------------
+
+
+def _bandit_action(x: np.ndarray) -> int:
+    return min(2, int(3 * x[0]))  # three regions along the first coordinate
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_contextual_bandit_greedy_accuracy(seed):
+    rng = np.random.default_rng(seed)
+    lr = BayesianPartitionLearner(2, 3, seed=seed)
+    for _ in range(3000):
+        x = rng.random(2)
+        a = lr.act(x)
+        lr.update(x, a, 0.0 if a == _bandit_action(x) else -1.0, x, True)
+    test = rng.random((1000, 2))
+    acc = np.mean([lr.act(x, greedy=True) == _bandit_action(x) for x in test])
+    assert acc >= 0.85, f"greedy accuracy {acc:.3f} after 3000 samples ({lr.mix.n} components)"
+
+
+def _rule(x: np.ndarray) -> int:
+    """A fixed rule on 4-d inputs with oblique boundaries (a 5-NN clone of it scores 0.90)."""
+    return int(np.argmax([x[0], x[1], 1 - x[0], 0.9 * x[2], 0.8 * x[3]]))
+
+
+# Uniform 4-d inputs need wider components than the env's concentrated colour fractions.
+IMITATION = {"sigma0": 0.2, "k_max": 300}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_imitation_of_a_demonstrated_rule(seed):
+    rng = np.random.default_rng(seed)
+    lr = BayesianPartitionLearner(4, 5, seed=seed, **IMITATION)
+    for _ in range(2000):
+        x = rng.random(4)
+        lr.imitate(x, _rule(x))
+    test = rng.random((1000, 4))
+    acc = np.mean([lr.act(x, greedy=True) == _rule(x) for x in test])
+    assert acc >= 0.85, f"greedy agreement {acc:.3f} after 2000 demonstrations"
+
+
+def test_on_policy_td_alone_learns_nothing_from_a_demonstration():
+    """Reference/learner.md round 1: the TD errors of the advisor's actions average zero."""
+    rng = np.random.default_rng(0)
+    lr = BayesianPartitionLearner(4, 5, seed=0, **IMITATION)
+    for _ in range(2000):
+        x = rng.random(4)
+        lr.update(x, _rule(x), 0.0, rng.random(4), False)
+    test = rng.random((1000, 4))
+    acc = np.mean([lr.act(x, greedy=True) == _rule(x) for x in test])
+    majority = np.bincount([_rule(x) for x in test], minlength=5).max() / len(test)
+    assert acc <= majority + 0.05, f"TD-only agreement {acc:.3f}, majority class {majority:.3f}"
+
+
+def test_chain_values_are_discounted_returns():
+    gamma = 0.9
+    lr = BayesianPartitionLearner(1, 2, seed=0, sigma0=0.02, gamma=gamma)
+    xs = [np.array([k / 4]) for k in range(5)]
+    for _ in range(200):
+        for k in range(5):
+            done = k == 4
+            lr.update(xs[k], 0, 1.0 if done else 0.0, None if done else xs[k + 1], done)
+    for k, x in enumerate(xs):
+        want = gamma ** (4 - k)
+        got = lr.value(x)
+        assert abs(got - want) <= 0.05 * want, f"V(s{k}) = {got:.4f}, gamma^{4 - k} = {want:.4f}"
+
+
+def _lane_episode(lr, rng, greedy: bool, train: bool, steps: int = 200) -> int:
+    """A lane-keeping toy: lateral offset y and heading th; leaving |y| <= 1 fails."""
+    y, th = rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3)
+    for t in range(steps):
+        x = np.array([(y + 1) / 2, (th + 1) / 2])
+        a = lr.act(x, greedy=greedy) if lr is not None else int(rng.integers(3))
+        th = float(np.clip(th + (-0.15, 0.0, 0.15)[a] + rng.normal(0, 0.03), -1, 1))
+        y = y + 0.05 * math.sin(th) + rng.normal(0, 0.005)
+        fail = abs(y) > 1
+        if train:
+            x_next = np.array([(y + 1) / 2, (th + 1) / 2])
+            lr.update(x, a, -1.0 if fail else -0.1 * abs(y), x_next, fail)
+        if fail:
+            return t + 1
+    return steps
+
+
+def test_lane_keeping_toy_survives_far_longer_than_random():
+    rng = np.random.default_rng(0)
+    random = np.mean([_lane_episode(None, rng, False, False) for _ in range(50)])
+    lr = BayesianPartitionLearner(2, 3, seed=0, sigma0=0.08)
+    for _ in range(150):
+        _lane_episode(lr, rng, False, True)
+    trained = np.mean([_lane_episode(lr, rng, True, False) for _ in range(50)])
+    assert trained >= 2.0 * random and trained >= 150, (
+        f"greedy survives {trained:.1f} steps of 200, random {random:.1f}"
+    )
+
+
+# -- invariants ------------------------------------------------------------------------------
+
+unit = st.floats(0.0, 1.0, allow_nan=False)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.integers(1, 6).flatmap(
+        lambda d: st.tuples(
+            st.just(d),
+            st.lists(st.lists(unit, min_size=d, max_size=d), min_size=1, max_size=60),
+            st.lists(st.integers(0, 4), min_size=60, max_size=60),
+            st.lists(st.floats(-1e4, 0.0), min_size=60, max_size=60),
+        )
+    )
+)
+def test_beliefs_are_distributions_and_variances_positive(case):
+    dim, xs, acts, rewards = case
+    lr = BayesianPartitionLearner(dim, 5, seed=0, k_max=16)
+    corners = [np.zeros(dim), np.ones(dim), np.full(dim, 0.5)]
+    data = [np.array(x) for x in xs] * 2 + corners  # duplicates and box corners
+    for i, x in enumerate(data):
+        if i % 3 == 0:
+            lr.imitate(x, acts[i % 60])
+        else:
+            lr.update(x, acts[i % 60], rewards[i % 60], data[(i + 1) % len(data)], i % 7 == 0)
+        b = lr.belief(x)
+        assert np.isfinite(b).all() and (b >= 0).all() and abs(b.sum() - 1) < 1e-9, b
+    n = lr.mix.n
+    assert (lr.mix.var[:n] > 0).all(), "a variance is not positive"
+    assert np.isfinite(lr.mix.mu[:n]).all() and np.isfinite(lr.W[:n]).all()
+    assert 0.0 <= lr.expertness(corners[0]) < 1.0
+
+
+def test_no_nan_after_thousands_of_updates_with_extreme_rewards():
+    rng = np.random.default_rng(3)
+    lr = BayesianPartitionLearner(4, 5, seed=0, k_max=32)
+    for t in range(3000):
+        x = rng.random(4)
+        if t % 50 == 0:
+            x = np.round(x)  # corners
+        r = float(rng.choice([0.0, -1e6, -1e-9, -10.0]))
+        delta = lr.update(x, int(rng.integers(5)), r, rng.random(4), bool(rng.random() < 0.1))
+        assert math.isfinite(delta)
+    n = lr.mix.n
+    for arr in (lr.mix.mu[:n], lr.mix.var[:n], lr.W[:n], lr.critic.w, lr.critic.P):
+        assert np.isfinite(arr).all()
+    assert (lr.mix.var[:n] > 0).all()
+    p = lr.critic.P
+    assert np.linalg.eigvalsh(0.5 * (p + p.T)).min() > -1e-6, "critic covariance not PSD"
+    for x in rng.random((50, 4)):
+        b = lr.belief(x)
+        assert np.isfinite(b).all() and abs(b.sum() - 1) < 1e-9
+
+
+def test_save_then_load_restores_behaviour_exactly(tmp_path):
+    rng = np.random.default_rng(0)
+    lr = BayesianPartitionLearner(3, 5, seed=7, k_max=40, tau=0.7)
+    for _ in range(500):
+        x = rng.random(3)
+        lr.update(x, lr.act(x), -float(rng.random()), rng.random(3), False)
+    path = lr.save(tmp_path / "sub" / "lde.npz")
+    assert path.exists() and not list(tmp_path.glob("sub/*.tmp")), "atomic write left a temp"
+    back = BayesianPartitionLearner.load(path)
+    probe = rng.random((100, 3))
+    for x in probe:
+        assert np.array_equal(lr.belief(x), back.belief(x))
+        assert lr.expertness(x) == back.expertness(x)
+    # The random stream continues identically, and so does learning.
+    assert [lr.act(x) for x in probe] == [back.act(x) for x in probe]
+    for x in probe[:20]:
+        assert lr.update(x, 1, -0.5, x, False) == back.update(x, 1, -0.5, x, False)
+
+
+def test_fast_critic_matches_filterpy():
+    rng = np.random.default_rng(0)
+    fast = KalmanCritic(16, gamma=0.9)
+    ref = KalmanCritic(16, gamma=0.9, backend="filterpy")
+    for _ in range(200):
+        phi, nxt = rng.random(16), rng.random(16)
+        phi /= phi.sum()
+        nxt /= nxt.sum()
+        r = float(rng.normal())
+        a, b = fast.td(phi, r, nxt), ref.td(phi, r, nxt)
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-12)
+    assert np.abs(fast.w - ref.w).max() < 1e-10
+    assert np.abs(fast.P - ref.P).max() < 1e-10
+
+
+def test_mixture_pruning_never_starves_and_keeps_alignment():
+    m = Mixture(2, k_max=20, sigma0=0.02)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        x = rng.random(2)
+        added, d2 = m.maybe_add(x)
+        m.update(x, m.responsibilities(x, m.log_density(x, d2)))
+    before = m.n
+    order = m.prune(age=1.0, mass=1e9, keep=5)  # everything qualifies: keep 5
+    assert m.n == 5 and before > 5, (before, m.n)
+    assert sorted(order.tolist()) == list(range(before))
+
+
+def test_errors_name_what_is_wrong():
+    lr = BayesianPartitionLearner(3, 5)
+    with pytest.raises(ValueError, match="3 values"):
+        lr.belief([0.1, 0.2])
+    with pytest.raises(ValueError, match="NaN"):
+        lr.belief([0.1, float("nan"), 0.2])
+    with pytest.raises(ValueError, match="0..4"):
+        lr.imitate([0.1, 0.2, 0.3], 5)
+    with pytest.raises(TypeError, match="unknown learner hyperparameters"):
+        BayesianPartitionLearner(3, 5, sigma=0.1)
+    with pytest.raises(ValueError, match="sigma0"):
+        BayesianPartitionLearner(3, 5, sigma0=-1.0)
