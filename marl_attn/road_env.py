@@ -76,7 +76,9 @@ steps.
 Every agent's info (one shared dict a step): `phase`, `motor_step`, `motor_action` (executed
 this step, else None), `chosen_by` (`advisor`, the winning agent, `product`, or `acl`),
 `consultations` (in the current decision; at a motor step, the decision just ended),
-`consulted`, `motor_reward`, `reward_reason`, `perceptual_cost`, `situation`, `truth`.
+`consulted`, `motor_reward`, `reward_reason`, `perceptual_cost`, `situation`, `truth`, and
+in phase 3 `lde_beliefs` (7 x 5: every LDE's normalised belief this step, consulted or not;
+for analysis and for hindsight training targets: a policy that reads it to decide cheats).
 
 ## Arguments
 `parallel_env(scenario="paper", phase=1, render_mode=None, advisor=None,
@@ -165,6 +167,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self._seed = self.scenario.seed if seed is None else seed
         self._world = None
         self._renderer = None
+        self._lde_beliefs = None
         self.last_info: dict = {}
 
     # -- spaces ------------------------------------------------------------------------
@@ -211,6 +214,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self.consultations.new_decision()
         self.agents = list(PHASE_AGENTS[self.phase])
         self._deciders = [a for a in self.agents if a != "acl"]
+        self._lde_beliefs = None
         info = self._info(
             motor_step=False, motor_action=None, chosen_by=None, reward=None, cost=0.0
         )
@@ -221,6 +225,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             raise RuntimeError("step() after the episode ended: call reset() first")
         decisions = self._check_actions(actions)
         if self.phase == 3:
+            self._lde_beliefs = np.stack([decisions[a][0] for a in LDES]).astype(np.float32)
             return self._step_acl(int(actions["acl"]), decisions)
         return self._step_motor(decisions)
 
@@ -316,6 +321,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             "reward_reason": None if reward is None else reward.reason,
             "perceptual_cost": cost,
             "situation": self.task.situation(w.truth),
+            "lde_beliefs": self._lde_beliefs,
             "truth": _truth_dict(w.truth),
         }
         self.last_info = info

@@ -129,7 +129,7 @@ class BayesianPartitionLearner:
         self.W = np.full((p.k_max, n_actions), p.eps_w)
         self.N = np.zeros(n_actions)  # action evidence
         self.rsum = np.zeros(p.k_max)  # soft reward sums per component (expertness)
-        self.tau, self.epsilon = p.tau, p.epsilon
+        self.tau, self.epsilon, self.eta = p.tau, p.epsilon, p.eta  # schedulable
         self.rng = np.random.default_rng(seed)
         self.updates = 0
         self._prune_age = p.prune_age or 2.0 * dim
@@ -236,14 +236,15 @@ class BayesianPartitionLearner:
         self.mix.update(x, h)
         return h
 
-    def _associate(self, h: np.ndarray, a: int, u: float) -> None:
+    def _associate(self, h: np.ndarray, a: int, u: float, eta: float | None = None) -> None:
         n = len(h)
         p = self.p
+        eta = self.eta if eta is None else eta
         if u >= 0.0:
-            self.W[:n, a] += p.eta * u * h
-            self.N[a] += p.eta * u
+            self.W[:n, a] += eta * u * h
+            self.N[a] += eta * u
         else:
-            g = p.eta * (-u) * h
+            g = eta * (-u) * h
             col = self.W[:n, a]
             np.maximum(col * (1.0 - g), p.eps_w, out=col)
             self.W[:n, a] = col
@@ -253,12 +254,12 @@ class BayesianPartitionLearner:
                 others[a] = False
                 self.W[:n, others] += spread
 
-    def imitate(self, x, a: int) -> None:
+    def imitate(self, x, a: int, eta: float | None = None) -> None:
         """A demonstrated action counts as full positive evidence (u = 1) at x."""
         x = self._x(x)
         self._check_action(a)
         h = self._absorb(x, a)
-        self._associate(h, a, 1.0)
+        self._associate(h, a, 1.0, eta)
         self._after_update()
 
     def update(
@@ -270,19 +271,21 @@ class BayesianPartitionLearner:
         done: bool,
         mask_next=None,
         demonstrated: bool = False,
+        eta: float | None = None,
     ) -> float:
         """Learn from one transition; returns the TD error.
 
         ``mask_next`` is accepted for the agent protocol (a state-value critic needs no max
         over next actions). ``demonstrated``: the action was the advisor's, so it counts with
-        u = 1 whatever the TD error.
+        u = 1 whatever the TD error. ``eta``: this update's association rate (default
+        ``self.eta``).
         """
         x = self._x(x)
         self._check_action(a)
         r = float(r)
         if not math.isfinite(r):
             raise ValueError(f"reward must be finite, got {r}")
-        h = self._absorb(x)
+        h = self._absorb(x, a if demonstrated else None)
         n = len(h)
         h_next = None
         if not done:
@@ -290,7 +293,7 @@ class BayesianPartitionLearner:
             h_next = self.mix.responsibilities(xn)
         delta, s = self.critic.td(h, r, h_next)
         u = 1.0 if demonstrated else math.tanh(delta / math.sqrt(max(s, 1e-12)))
-        self._associate(h, a, u)
+        self._associate(h, a, u, eta)
         self.rsum[:n] += h * r
         self._after_update()
         return delta
@@ -325,6 +328,7 @@ class BayesianPartitionLearner:
             "params": asdict(self.p),
             "tau": self.tau,
             "epsilon": self.epsilon,
+            "eta": self.eta,
             "updates": self.updates,
             "rng": self.rng.bit_generator.state,
         }
@@ -349,7 +353,8 @@ class BayesianPartitionLearner:
             lr.W[:] = z["W"]
             lr.N[:] = z["N"]
             lr.rsum[:] = z["rsum"]
-        lr.tau, lr.epsilon, lr.updates = meta["tau"], meta["epsilon"], meta["updates"]
+        lr.tau, lr.epsilon, lr.eta = meta["tau"], meta["epsilon"], meta["eta"]
+        lr.updates = meta["updates"]
         lr.rng.bit_generator.state = meta["rng"]
         return lr
 

@@ -1,0 +1,297 @@
+"""The Attention Control Learner agent: which LDE to consult next, and when to act.
+
+State (the paper's eq. 6, a union of subspaces, one per attended set): the attended set is a
+discrete context, and inside it the normalised product of the consulted LDEs' beliefs (5
+numbers) is the continuous part. Each context has its own Gaussian soft partition
+(:class:`~marl_attn.agents.mixture.Mixture`) and one Kalman regression of the option value
+over its responsibilities per option. Options: consult LDE i (0-6), or act: with
+``motor="product"`` one ``stop`` option whose motor action is the argmax of the product of the
+consulted beliefs; with ``motor="learned"`` the five motor actions as options of their own.
+Every max over options is taken over the allowed ones only (the env's action mask).
+
+Learning (``mode``):
+
+- ``"hindsight"`` (reference/learner.md, round 3; a departure from the paper, stated in the
+  report): at the end of each decision every attended set s visited in it gets a target for
+  every option, using all LDEs' beliefs of that step (``info["lde_beliefs"]``; only consulting
+  costs, every LDE gives a belief every step): stop (or motor m) -> ``-penalty`` if its
+  action differs from the all-7 product's action, else 0; consult i ->
+  ``cost_i + max over allowed options of Q(s + i)``.
+- ``"td"`` (the paper's: from returns): Q-learning across mental transitions (a consultation:
+  its cost + ``gamma_mental`` x max Q of the next mental state) and motor actions (the motor
+  reward + ``gamma`` x max Q of the next decision's first state, 0 at a termination).
+
+Exploration is epsilon-greedy over allowed options, epsilon falling linearly from
+``epsilon_start`` to ``epsilon_end`` over ``explore_decisions`` decisions.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from marl_attn.agents.critic import KalmanCritic
+from marl_attn.agents.learner import save_npz_atomic
+from marl_attn.agents.mixture import Mixture
+from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
+
+FORMAT = "marl_attn.acl/1"
+PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
+
+
+class _Context:
+    """One attended set: a soft partition of the fused belief and a value per option."""
+
+    def __init__(self, n_options: int, k_max: int, sigma0: float, p0: float, q: float, r: float):
+        self.mix = Mixture(N_MOTOR, k_max=k_max, sigma0=sigma0)
+        self.q = [KalmanCritic(k_max, gamma=0.0, p0=p0, q=q, r_var=r) for _ in range(n_options)]
+
+    def values(self, f: np.ndarray) -> np.ndarray:
+        if self.mix.n == 0:
+            return np.zeros(len(self.q))
+        h = self.mix.responsibilities(f)
+        return np.array([c.value(h) for c in self.q])
+
+    def regress(self, f: np.ndarray, targets: dict[int, float]) -> None:
+        _, d2 = self.mix.maybe_add(f)
+        h = self.mix.responsibilities(f, self.mix.log_density(f, d2))
+        self.mix.update(f, h)
+        for o, y in targets.items():
+            self.q[o].regress(h, y)
+
+
+class ACLAgent:
+    """The ACL: attention (whom to consult) and the motor decision, learned in decision space."""
+
+    def __init__(
+        self,
+        costs=PAPER_COSTS,
+        mode: str = "hindsight",
+        motor: str = "product",
+        penalty: float = 100.0,
+        gamma: float = 0.9,
+        gamma_mental: float = 1.0,
+        k_max: int = 48,
+        sigma0: float = 0.08,
+        p0: float = 10.0,
+        q: float = 1e-4,
+        r_var: float = 0.5,
+        epsilon_start: float = 0.3,
+        epsilon_end: float = 0.02,
+        explore_decisions: int = 20000,
+        seed: int | None = 0,
+    ):
+        if mode not in ("hindsight", "td") or motor not in ("product", "learned"):
+            raise ValueError(
+                f"ACL mode must be 'hindsight' or 'td' and motor 'product' or 'learned'; "
+                f"got mode={mode!r}, motor={motor!r}"
+            )
+        if len(costs) != N_LDES:
+            raise ValueError(f"costs must give {N_LDES} numbers (MN .. IR), got {len(costs)}")
+        self.config = dict(
+            costs=[float(c) for c in costs],
+            mode=mode,
+            motor=motor,
+            penalty=penalty,
+            gamma=gamma,
+            gamma_mental=gamma_mental,
+            k_max=k_max,
+            sigma0=sigma0,
+            p0=p0,
+            q=q,
+            r_var=r_var,
+            epsilon_start=epsilon_start,
+            epsilon_end=epsilon_end,
+            explore_decisions=explore_decisions,
+            seed=seed,
+        )
+        self.costs = np.asarray(costs, dtype=float)
+        self.mode, self.motor, self.penalty = mode, motor, penalty
+        self.n_options = N_LDES + (1 if motor == "product" else N_MOTOR)
+        self.contexts: dict[int, _Context] = {}
+        self.rng = np.random.default_rng(seed)
+        self.decisions = 0
+        self.greedy = False
+        self._trace: list[tuple[int, np.ndarray]] = []  # (attended mask, fused) this decision
+        self._last = None  # TD mode: (context, fused, option) awaiting its successor
+
+    @classmethod
+    def for_scenario(cls, scenario, **kw) -> ACLAgent:
+        c = scenario.perception.costs
+        return cls(costs=(c.mn, c.ln, c.rn, c.mf, c.lf, c.rf, c.ir), **kw)
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def epsilon(self) -> float:
+        cfg = self.config
+        t = min(1.0, self.decisions / max(1, cfg["explore_decisions"]))
+        return cfg["epsilon_start"] + t * (cfg["epsilon_end"] - cfg["epsilon_start"])
+
+    def _context(self, key: int) -> _Context:
+        ctx = self.contexts.get(key)
+        if ctx is None:
+            cfg = self.config
+            ctx = _Context(
+                self.n_options, cfg["k_max"], cfg["sigma0"], cfg["p0"], cfg["q"], cfg["r_var"]
+            )
+            self.contexts[key] = ctx
+        return ctx
+
+    @staticmethod
+    def _key(attended) -> int:
+        return int(np.dot(np.asarray(attended, dtype=np.int64), 1 << np.arange(N_LDES)))
+
+    @staticmethod
+    def _fused(beliefs: np.ndarray, attended) -> np.ndarray:
+        rows = np.asarray(beliefs)[np.asarray(attended, dtype=bool)]
+        if len(rows) == 0:
+            return np.full(N_MOTOR, 1.0 / N_MOTOR)
+        return product_of_beliefs(rows)
+
+    def _allowed(self, env_mask: np.ndarray) -> np.ndarray:
+        """Allowed options from the env's 12-action mask."""
+        m = np.zeros(self.n_options, dtype=bool)
+        m[:N_LDES] = env_mask[:N_LDES] > 0
+        if self.motor == "product":
+            m[N_LDES] = bool(env_mask[N_LDES:].any())
+        else:
+            m[N_LDES:] = env_mask[N_LDES:] > 0
+        return m
+
+    def _to_env(self, option: int, fused: np.ndarray) -> int:
+        if option < N_LDES:
+            return option
+        if self.motor == "product":
+            return N_LDES + int(np.argmax(fused))
+        return option
+
+    def _option_of(self, env_action: int) -> int:
+        if env_action < N_LDES or self.motor == "learned":
+            return env_action
+        return N_LDES
+
+    # -- acting --------------------------------------------------------------------------
+    def act(self, observation, info=None) -> int:
+        attended = observation["attended"]
+        env_mask = np.asarray(observation["action_mask"])
+        allowed = self._allowed(env_mask)
+        fused = self._fused(observation["observation"], attended)
+        opts = np.flatnonzero(allowed)
+        if len(opts) == 1:
+            return self._to_env(int(opts[0]), fused)
+        if not self.greedy and self.rng.random() < self.epsilon:
+            return self._to_env(int(self.rng.choice(opts)), fused)
+        key = self._key(attended)
+        ctx = self.contexts.get(key)
+        values = ctx.values(fused) if ctx is not None else np.zeros(self.n_options)
+        values = np.where(allowed, values, -np.inf)
+        return self._to_env(int(np.argmax(values)), fused)
+
+    def values(self, attended, fused) -> np.ndarray:
+        """Q of every option in an attended set at a fused belief (0 where unseen)."""
+        ctx = self.contexts.get(self._key(attended))
+        return ctx.values(np.asarray(fused)) if ctx else np.zeros(self.n_options)
+
+    # -- learning ------------------------------------------------------------------------
+    def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
+        if self.mode == "hindsight":
+            self._learn_hindsight(observation, int(action), info)
+        else:
+            self._learn_td(observation, int(action), reward, next_observation, terminated, info)
+
+    def _learn_hindsight(self, obs, action: int, info) -> None:
+        attended = np.asarray(obs["attended"])
+        if attended.any():
+            self._trace.append((self._key(attended), attended.copy()))
+        if not info.get("motor_step"):
+            return
+        beliefs = np.asarray(info["lde_beliefs"], dtype=float)
+        teacher = int(np.argmax(product_of_beliefs(beliefs)))
+        for _, att in reversed(self._trace):
+            self._hindsight_targets(att.astype(bool), beliefs, teacher)
+        self._trace.clear()
+        self.decisions += 1
+
+    def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray) -> float:
+        """max over the options allowed in attended set ``att`` of its current Q."""
+        fused = product_of_beliefs(beliefs[att])
+        allowed = np.ones(self.n_options, dtype=bool)
+        allowed[:N_LDES] = ~att
+        return float(np.max(np.where(allowed, self.values(att, fused), -np.inf)))
+
+    def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int) -> None:
+        fused = product_of_beliefs(beliefs[att])
+        targets: dict[int, float] = {}
+        if self.motor == "product":
+            targets[N_LDES] = -self.penalty * float(int(np.argmax(fused)) != teacher)
+        else:
+            for m in range(N_MOTOR):
+                targets[N_LDES + m] = -self.penalty * float(m != teacher)
+        for i in np.flatnonzero(~att):
+            nxt = att.copy()
+            nxt[i] = True
+            targets[int(i)] = self.costs[i] + self._max_allowed(nxt, beliefs)
+        self._context(self._key(att)).regress(fused, targets)
+
+    def _learn_td(self, obs, action: int, reward, next_obs, terminated, info) -> None:
+        attended = np.asarray(obs["attended"])
+        if not attended.any():
+            return  # the forced gist: no choice was made
+        fused = self._fused(obs["observation"], attended)
+        option = self._option_of(action)
+        motor = bool(info.get("motor_step"))
+        if terminated:
+            target = float(reward)
+        else:
+            n_att = np.asarray(next_obs["attended"])
+            n_fused = self._fused(next_obs["observation"], n_att)
+            n_allowed = self._allowed(np.asarray(next_obs["action_mask"]))
+            if not n_att.any():  # the next decision starts with the forced gist
+                n_allowed = np.ones(self.n_options, dtype=bool)
+                n_allowed[:N_LDES] = ~n_att.astype(bool)
+            v = np.where(n_allowed, self.values(n_att, n_fused), -np.inf).max()
+            gamma = self.config["gamma"] if motor else self.config["gamma_mental"]
+            target = float(reward) + gamma * float(v)
+        self._context(self._key(attended)).regress(fused, {option: target})
+        if motor:
+            self.decisions += 1
+
+    # -- persistence ---------------------------------------------------------------------
+    def save(self, path) -> Path:
+        path = Path(path)
+        meta = {
+            "format": FORMAT,
+            "config": self.config,
+            "decisions": self.decisions,
+            "rng": self.rng.bit_generator.state,
+            "contexts": sorted(self.contexts),
+        }
+        arrays = {"meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)}
+        for key, ctx in self.contexts.items():
+            for k, v in ctx.mix.state().items():
+                arrays[f"c{key}_mix_{k}"] = v
+            arrays[f"c{key}_w"] = np.stack([c.w for c in ctx.q])
+            arrays[f"c{key}_P"] = np.stack([c.P for c in ctx.q])
+        save_npz_atomic(path, arrays)
+        return path
+
+    @classmethod
+    def load(cls, path) -> ACLAgent:
+        path = Path(path)
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(bytes(z["meta"]).decode())
+            if meta.get("format") != FORMAT:
+                raise ValueError(f"{path}: not an ACL file ({meta.get('format')!r})")
+            agent = cls(**meta["config"])
+            for key in meta["contexts"]:
+                ctx = agent._context(int(key))
+                ctx.mix.set_state(
+                    {k: z[f"c{key}_mix_{k}"] for k in ("mu", "var", "sp", "age", "counts")}
+                )
+                for o, c in enumerate(ctx.q):
+                    c.set_state({"w": z[f"c{key}_w"][o], "P": z[f"c{key}_P"][o]})
+        agent.decisions = meta["decisions"]
+        agent.rng.bit_generator.state = meta["rng"]
+        return agent

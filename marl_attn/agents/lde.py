@@ -1,0 +1,77 @@
+"""The LDE and full-observer agents: a Bayesian partition learner over one part of the senses.
+
+Acting: the action is ``{"belief": P(a | x) (eq. 9), "expertness": [E(x)]}``. Learning, on
+motor steps only (``info["motor_step"]``): the executed motor action ``info["motor_action"]``
+with the motor reward. When the advisor chose it (phase 1, or a correction) it counts as a
+demonstration (u = 1) at the rate ``demo_eta``; otherwise the TD-derived update weight is
+used at the much smaller ``rl_eta``, because unanchored learning after the demonstration was
+seen to erode what it taught (reference/learner.md, round 2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from marl_attn.agents.learner import BayesianPartitionLearner
+
+N_MOTOR = 5
+
+#: Defaults per kind of agent (reference/learner.md, round 2): small components for the
+#: concentrated colour fractions, wider for IR, many components for the full observer.
+DEFAULTS = {
+    "vision": {"sigma0": 0.04, "k_max": 120},
+    "ir": {"sigma0": 0.08, "k_max": 120},
+    "full_observer": {"sigma0": 0.05, "k_max": 600},
+}
+
+
+class LDEAgent:
+    """A Local Decision Expert (or the full observer): one learner over its observation."""
+
+    def __init__(
+        self,
+        dim: int,
+        seed: int | None = 0,
+        demo_eta: float = 0.5,
+        rl_eta: float = 0.02,
+        learn_in_phase3: bool = True,
+        **hyperparameters,
+    ):
+        self.learner = BayesianPartitionLearner(dim, N_MOTOR, seed=seed, **hyperparameters)
+        self.demo_eta, self.rl_eta = demo_eta, rl_eta
+        self.learn_in_phase3 = learn_in_phase3
+
+    @classmethod
+    def for_agent(cls, agent: str, dim: int, seed: int | None = 0, **overrides) -> LDEAgent:
+        kind = {"lde_ir": "ir", "full_observer": "full_observer"}.get(agent, "vision")
+        return cls(dim, seed=seed, **{**DEFAULTS[kind], **overrides})
+
+    def act(self, observation, info=None) -> dict:
+        lr = self.learner
+        return {
+            "belief": lr.belief(observation).astype(np.float32),
+            "expertness": np.array([lr.expertness(observation)], dtype=np.float32),
+        }
+
+    def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
+        if not info.get("motor_step"):
+            return
+        if info.get("phase") == 3 and not self.learn_in_phase3:
+            return
+        demonstrated = info.get("chosen_by") == "advisor"
+        self.learner.update(
+            observation,
+            int(info["motor_action"]),
+            float(reward),
+            next_observation,
+            bool(terminated),
+            demonstrated=demonstrated,
+            eta=self.demo_eta if demonstrated else self.rl_eta,
+        )
+
+    def save(self, path):
+        return self.learner.save(path)
+
+    def load(self, path) -> LDEAgent:
+        self.learner = BayesianPartitionLearner.load(path)
+        return self
