@@ -1,0 +1,185 @@
+"""The agents that plug into the env: what the ACL and the LDEs learn, with numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import marl_attn
+from marl_attn.agents.acl import ACLAgent
+from marl_attn.agents.lde import LDEAgent
+from marl_attn.agents.protocol import Agent
+from marl_attn.fusion import Consultations, product_of_beliefs
+
+# -- a synthetic attention problem -----------------------------------------------------------
+# Situation A (60%): every LDE sees the right action; the gist (MN) is enough.
+# Situation B (40%): MN mildly points at a wrong action, MF and IR see the right one, the
+# others see nothing. The cheapest sufficient look is IR (-0.5): 2 consultations with the gist.
+
+
+def _onehotish(a: int, conf: float) -> np.ndarray:
+    b = np.full(5, (1 - conf) / 4)
+    b[a] = conf
+    return b
+
+
+def _situation(rng) -> tuple[int, np.ndarray, str]:
+    a = int(rng.integers(5))
+    if rng.random() < 0.6:
+        beliefs, kind = np.stack([_onehotish(a, 0.8) for _ in range(7)]), "A"
+    else:
+        flat = np.full(5, 0.2)
+        beliefs = np.stack(
+            [_onehotish((a + 1) % 5, 0.4), flat, flat, _onehotish(a, 0.7), flat, flat]
+            + [_onehotish(a, 0.9)]
+        )
+        kind = "B"
+    beliefs = beliefs + rng.random((7, 5)) * 0.02
+    return a, beliefs / beliefs.sum(1, keepdims=True), kind
+
+
+def _obs(c: Consultations) -> dict:
+    return {"observation": c.beliefs.copy(), "attended": c.attended.copy(), "action_mask": c.mask()}
+
+
+def _run(agent: ACLAgent, n: int, rng, learn: bool, td: bool):
+    """n decisions; returns (mean consultations per kind, accuracy vs the true action)."""
+    c = Consultations(gist=0)
+    counts: dict[str, list[int]] = {"A": [], "B": []}
+    correct = []
+    for _ in range(n):
+        a, beliefs, kind = _situation(rng)
+        c.new_decision()
+        while True:
+            obs = _obs(c)
+            act = agent.act(obs)
+            motor = act >= 7
+            if motor:
+                r = (0.0 if act - 7 == a else -10.0) if td else 0.0
+            else:
+                r = agent.costs[act]
+                c.consult(act, beliefs[act])
+            info = {"motor_step": motor, "lde_beliefs": beliefs}
+            if learn:
+                agent.learn(obs, act, r, _obs(c), td and motor, False, info)
+            if motor:
+                counts[kind].append(c.count)
+                correct.append(act - 7 == a)
+                break
+    return {k: float(np.mean(v)) for k, v in counts.items()}, float(np.mean(correct))
+
+
+@pytest.mark.parametrize("mode", ["hindsight", "td"])
+def test_acl_learns_whom_to_consult(mode):
+    rng = np.random.default_rng(0)
+    agent = ACLAgent(mode=mode, explore_decisions=3000, seed=0)
+    _run(agent, 5000, rng, learn=True, td=mode == "td")
+    agent.greedy = True
+    counts, acc = _run(agent, 1000, rng, learn=False, td=mode == "td")
+    assert acc >= 0.95, f"{mode}: accuracy {acc:.3f}"
+    assert counts["A"] == pytest.approx(1.0, abs=0.05), f"{mode}: {counts} (A needs the gist only)"
+    assert counts["B"] == pytest.approx(2.0, abs=0.1), f"{mode}: {counts} (B needs one more look)"
+
+
+def test_acl_with_untrained_values_over_consults_compared_with_trained():
+    rng = np.random.default_rng(1)
+    fresh = ACLAgent(seed=1)
+    fresh.greedy = True
+    before, _ = _run(fresh, 300, rng, learn=False, td=False)
+    assert before["A"] > 1.5, f"an untrained ACL should not already stop at the gist: {before}"
+
+
+def test_acl_save_load_restores_values(tmp_path):
+    rng = np.random.default_rng(2)
+    agent = ACLAgent(explore_decisions=500, seed=3)
+    _run(agent, 800, rng, learn=True, td=False)
+    path = agent.save(tmp_path / "acl.npz")
+    back = ACLAgent.load(path)
+    assert sorted(back.contexts) == sorted(agent.contexts)
+    for _ in range(50):
+        _, beliefs, _ = _situation(rng)
+        att = rng.random(7) < 0.5
+        att[0] = True
+        f = product_of_beliefs(beliefs[att])
+        assert np.array_equal(agent.values(att, f), back.values(att, f))
+    c = Consultations(gist=0)
+    c.consult(0, beliefs[0])
+    assert [agent.act(_obs(c)) for _ in range(30)] == [back.act(_obs(c)) for _ in range(30)]
+
+
+def test_acl_rejects_bad_configuration():
+    with pytest.raises(ValueError, match="mode"):
+        ACLAgent(mode="oracle")
+    with pytest.raises(ValueError, match="7 numbers"):
+        ACLAgent(costs=(-1.0, -2.0))
+
+
+# -- in the env ------------------------------------------------------------------------------
+
+
+def test_agents_follow_the_protocol():
+    assert isinstance(LDEAgent(4), Agent)
+    assert isinstance(ACLAgent(), Agent)
+
+
+def _balanced_agreement(pred: list[int], truth: list[int]) -> float:
+    pred, truth = np.asarray(pred), np.asarray(truth)
+    recalls = [np.mean(pred[truth == a] == a) for a in np.unique(truth)]
+    return float(np.mean(recalls))
+
+
+def test_phase1_teaches_the_full_observer_the_advisors_actions():
+    env = marl_attn.parallel_env("paper", phase=1, episode__laps=0, episode__max_motor_steps=5000)
+    obs, _ = env.reset(seed=0)
+    dim = env.observation_space("full_observer").shape[0]
+    fo = LDEAgent.for_agent("full_observer", dim, seed=0)
+    noop = {"belief": np.full(5, 0.2, np.float32), "expertness": np.zeros(1, np.float32)}
+    pred, taught = [], []
+    for step in range(2500):
+        act = fo.act(obs["full_observer"])
+        actions = {a: noop for a in env.agents}
+        actions["full_observer"] = act
+        nobs, rew, term, trunc, info = env.step(actions)
+        i = info["full_observer"]
+        if step >= 2000:  # judged on states after 2000 demonstrations, before learning them
+            pred.append(int(np.argmax(act["belief"])))
+            taught.append(i["motor_action"])
+        fo.learn(obs["full_observer"], act, rew["full_observer"], nobs["full_observer"],
+                 term["full_observer"], trunc["full_observer"], i)  # fmt: skip
+        obs = nobs
+    env.close()
+    bal = _balanced_agreement(pred, taught)
+    raw = float(np.mean(np.asarray(pred) == np.asarray(taught)))
+    classes = len(np.unique(taught))
+    assert bal >= 0.7, (
+        f"balanced agreement {bal:.3f} (raw {raw:.3f}) with the advisor over {classes} of its "
+        f"actions; chance is {1 / classes:.2f}"
+    )
+
+
+def test_acl_and_ldes_run_in_phase3_respecting_the_mask():
+    env = marl_attn.parallel_env("paper", phase=3, episode__max_motor_steps=60)
+    obs, _ = env.reset(seed=1)
+    ldes = {
+        a: LDEAgent.for_agent(a, env.observation_space(a).shape[0], seed=i)
+        for i, a in enumerate(env.agents)
+        if a != "acl"
+    }
+    acl = ACLAgent.for_scenario(env.scenario, explore_decisions=100, seed=0)
+    steps = motor = 0
+    while env.agents:
+        actions = {a: ag.act(obs[a]) for a, ag in ldes.items()}
+        actions["acl"] = acl.act(obs["acl"])
+        assert obs["acl"]["action_mask"][actions["acl"]], "the ACL chose a masked action"
+        nobs, rew, term, trunc, info = env.step(actions)
+        for a, ag in ldes.items():
+            ag.learn(obs[a], actions[a], rew[a], nobs[a], term[a], trunc[a], info[a])
+        acl.learn(obs["acl"], actions["acl"], rew["acl"], nobs["acl"], term["acl"],
+                  trunc["acl"], info["acl"])  # fmt: skip
+        motor += info["acl"]["motor_step"]
+        steps += 1
+        obs = nobs
+    env.close()
+    assert motor == 60 or term["acl"], f"{motor} motor steps in {steps} decision steps"
+    assert steps >= 2 * motor, f"every decision has the gist and an act: {steps} / {motor}"
+    assert acl.decisions == motor and len(acl.contexts) >= 1
