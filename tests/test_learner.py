@@ -180,8 +180,9 @@ def test_save_then_load_restores_behaviour_exactly(tmp_path):
         assert lr.expertness(x) == back.expertness(x)
     # The random stream continues identically, and so does learning.
     assert [lr.act(x) for x in probe] == [back.act(x) for x in probe]
-    for x in probe[:20]:
+    for x in np.concatenate([probe, probe]):  # 200 updates: past the critic's symmetrising
         assert lr.update(x, 1, -0.5, x, False) == back.update(x, 1, -0.5, x, False)
+    assert np.array_equal(lr.critic.P, back.critic.P) and np.array_equal(lr.W, back.W)
 
 
 def test_fast_critic_matches_filterpy():

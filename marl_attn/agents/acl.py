@@ -274,6 +274,7 @@ class ACLAgent:
                 arrays[f"c{key}_mix_{k}"] = v
             arrays[f"c{key}_w"] = np.stack([c.w for c in ctx.q])
             arrays[f"c{key}_P"] = np.stack([c.P for c in ctx.q])
+            arrays[f"c{key}_steps"] = np.array([c._steps for c in ctx.q])
         save_npz_atomic(path, arrays)
         return path
 
@@ -291,7 +292,8 @@ class ACLAgent:
                     {k: z[f"c{key}_mix_{k}"] for k in ("mu", "var", "sp", "age", "counts")}
                 )
                 for o, c in enumerate(ctx.q):
-                    c.set_state({"w": z[f"c{key}_w"][o], "P": z[f"c{key}_P"][o]})
+                    steps = z[f"c{key}_steps"][o : o + 1]
+                    c.set_state({"w": z[f"c{key}_w"][o], "P": z[f"c{key}_P"][o], "steps": steps})
         agent.decisions = meta["decisions"]
         agent.rng.bit_generator.state = meta["rng"]
         return agent

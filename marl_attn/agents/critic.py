@@ -43,6 +43,7 @@ class KalmanCritic:
         self.w = np.zeros(n_features)
         self.P = np.eye(n_features) * p0 if mode == "full" else np.full(n_features, p0)
         self._kf = None
+        self._steps = 0
         if backend == "filterpy":
             from filterpy.kalman import KalmanFilter
 
@@ -89,9 +90,10 @@ class KalmanCritic:
             k = ph / s
             self.w += k * y
             P -= np.outer(k, ph)
-            # Keep P symmetric against round-off.
-            P += P.T
-            P *= 0.5
+            self._steps += 1
+            if self._steps % 64 == 0:  # keep P symmetric against round-off
+                P += P.T
+                P *= 0.5
             return float(y), s
         P = self.P
         P += self.q
@@ -124,11 +126,12 @@ class KalmanCritic:
             self._kf.P = self.P.copy()
 
     def state(self) -> dict[str, np.ndarray]:
-        return {"w": self.w, "P": self.P}
+        return {"w": self.w, "P": self.P, "steps": np.array([self._steps])}
 
     def set_state(self, st: dict[str, np.ndarray]) -> None:
         self.w[:] = st["w"]
         self.P = np.array(st["P"], dtype=float)
+        self._steps = int(st["steps"][0]) if "steps" in st else 0
         if self._kf is not None:
             self._kf.x = self.w.reshape(-1, 1).copy()
             self._kf.P = self.P.copy()

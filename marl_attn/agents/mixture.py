@@ -47,6 +47,7 @@ class Mixture:
         self.mu = np.zeros((k_max, dim))
         self.var = np.full((k_max, dim), sigma0**2)
         self.sp = np.zeros(k_max)  # soft mass (sum of responsibilities)
+        self.logdet = np.full(k_max, dim * math.log(sigma0**2))  # sum_d log var, kept current
         self.age = np.zeros(k_max)  # updates since creation
         self.n = 0
         self.created = 0  # components ever created
@@ -64,7 +65,7 @@ class Mixture:
         n = self.n
         if d2 is None:
             d2 = self.mahalanobis2(x)
-        return -0.5 * (d2 + np.log(self.var[:n]).sum(axis=1) + self.dim * LOG_2PI)
+        return -0.5 * (d2 + self.logdet[:n] + self.dim * LOG_2PI)
 
     def responsibilities(self, x: np.ndarray, logd: np.ndarray | None = None) -> np.ndarray:
         """(n,) P(M_j | x), proportional to N(x; M_j) * sp_j (log-sum-exp, never raw exp)."""
@@ -90,6 +91,7 @@ class Mixture:
         j = self.n
         self.mu[j] = x
         self.var[j] = (self.sigma0 if sigma is None else sigma) ** 2
+        self.logdet[j] = np.log(self.var[j]).sum()
         self.sp[j] = 1.0
         self.age[j] = 0.0
         self.n += 1
@@ -107,6 +109,7 @@ class Mixture:
         var = (1.0 - w) * (self.var[:n] + w * d * d)
         np.maximum(var, self.var_floor, out=var)
         self.var[:n] = var
+        self.logdet[:n] = np.log(var).sum(axis=1)
 
     def prune(self, age: float, mass: float, keep: int) -> np.ndarray | None:
         """Drop old light components (never below ``keep``); returns the new order of the old
@@ -123,7 +126,7 @@ class Mixture:
             drop = np.zeros(n, dtype=bool)
             drop[cand] = True
         order = np.r_[np.flatnonzero(~drop), np.flatnonzero(drop)]
-        for arr in (self.mu, self.var, self.sp, self.age):
+        for arr in (self.mu, self.var, self.sp, self.age, self.logdet):
             arr[:n] = arr[order]
         self.n = int((~drop).sum())
         self.pruned += int(drop.sum())
@@ -145,3 +148,4 @@ class Mixture:
         self.sp[:] = st["sp"]
         self.age[:] = st["age"]
         self.n, self.created, self.pruned = (int(v) for v in st["counts"])
+        self.logdet[:] = np.log(self.var).sum(axis=1)
