@@ -1,4 +1,4 @@
-"""Benchmarks that print numbers: ``marl-attn bench world`` and ``marl-attn bench env``.
+"""Benchmarks that print numbers: ``marl-attn bench world``, ``bench env``, ``bench learner``.
 
 Times, in one run and on one core: one raw TinyRenderer frame of the scene (52 x 39 by
 default); a full world step with all sensing on the fast path (kinematic drive, analytic
@@ -173,6 +173,72 @@ def bench_env(scenario: str = "paper", steps: int = 2000) -> dict:
         f"  phase 3 env.step {result['phase3_ms_per_decision_step']:.3f} ms a decision step, "
         f"{result['phase3_ms_per_motor_step']:.3f} ms a motor step of 3 decision steps "
         f"(env's own {result['phase3_env_overhead_ms_per_motor_step']:.3f} ms)"
+    )
+    print(json.dumps(result))
+    return result
+
+
+def _filled_learner(dim: int, k: int, seed: int = 0, **kw):
+    import numpy as np
+
+    from marl_attn.agents.learner import BayesianPartitionLearner
+
+    rng = np.random.default_rng(seed)
+    lr = BayesianPartitionLearner(dim, 5, seed=seed, k_max=k, sigma0=0.02, **kw)
+    while lr.mix.n < k:
+        x = rng.random(dim)
+        lr.update(x, int(rng.integers(5)), -float(rng.random()), rng.random(dim), False)
+    return lr, rng
+
+
+def _us(fn, n: int) -> float:
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def bench_learner(scenario: str = "paper", steps: int = 2000) -> dict:
+    """Microseconds per update / belief / expertness at d = 4, 8, 32, 35 with 64 components,
+    and the learning cost of all agents per motor step (act + learn of the 7 LDEs and the full
+    observer at their default sizes, filled to capacity). Last line: one JSON object."""
+    from marl_attn.agents.lde import DEFAULTS
+
+    _one_core()
+    result: dict = {}
+    for dim in (4, 8, 32, 35):
+        lr, rng = _filled_learner(dim, 64)
+        x, xn = rng.random(dim), rng.random(dim)
+        result[str(dim)] = {
+            "update_us": round(_us(lambda: lr.update(x, 1, -0.5, xn, False), steps), 1),
+            "belief_us": round(_us(lambda: lr.belief(x), steps), 1),
+            "expertness_us": round(_us(lambda: lr.expertness(x), steps), 1),
+        }
+    agents = []
+    for dim, kind in [(4, "vision")] * 6 + [(8, "ir"), (32, "full_observer")]:
+        k = DEFAULTS[kind]["k_max"]
+        lr, rng = _filled_learner(dim, k, critic_mode="auto")
+        agents.append((lr, rng.random(dim), rng.random(dim)))
+
+    def motor_step():
+        for lr, x, xn in agents:
+            lr.belief(x)
+            lr.expertness(x)
+            lr.update(x, 0, -0.1, xn, False)
+
+    per_step = _us(motor_step, max(50, steps // 20)) / 1e3
+    result["per_motor_step_ms"] = round(per_step, 3)
+    print("learner, 64 components:")
+    for dim in ("4", "8", "32", "35"):
+        r = result[dim]
+        print(
+            f"  d={dim:>2}: update {r['update_us']:7.1f} us, belief {r['belief_us']:6.1f} us, "
+            f"expertness {r['expertness_us']:6.1f} us"
+        )
+    print(
+        f"  all agents (6 vision LDEs, IR, full observer with {DEFAULTS['full_observer']['k_max']}"
+        f" components): {per_step:.3f} ms a motor step"
     )
     print(json.dumps(result))
     return result

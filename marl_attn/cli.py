@@ -1,8 +1,8 @@
 """The ``marl-attn`` command line.
 
 Subcommands: ``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
-draws the road and the robot's camera view; ``bench world`` / ``bench env`` time the world's
-step and the env's own cost over it.
+draws the road and the robot's camera view; ``bench world`` / ``bench env`` / ``bench learner``
+time the world's step, the env's own cost over it, and the learners.
 Errors a user can cause are one line on stderr and exit code 2, never a traceback.
 """
 
@@ -33,8 +33,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--lane", type=int, default=None, help="put the robot on this lane (0 right)")
     s.add_argument("--steps", type=int, default=0, help="drive this many medium steps first")
 
-    b = sub.add_parser("bench", help="time the world or the env (one JSON line at the end)")
-    b.add_argument("target", choices=["world", "env"], help="what to time")
+    b = sub.add_parser(
+        "bench", help="time the world, the env or the learner (one JSON line at the end)"
+    )
+    b.add_argument("target", choices=["world", "env", "learner"], help="what to time")
     b.add_argument("--scenario", default="paper", help="bundled name or YAML path")
     b.add_argument("--steps", type=int, default=2000, help="world steps per mode")
     return ap
@@ -65,7 +67,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "bench":
             from marl_attn import bench
 
-            run = bench.bench_world if args.target == "world" else bench.bench_env
+            run = {
+                "world": bench.bench_world,
+                "env": bench.bench_env,
+                "learner": bench.bench_learner,
+            }[args.target]
             if args.steps < 1:
                 raise ValueError(f"--steps must be at least 1, got {args.steps}")
             run(args.scenario, steps=args.steps)
