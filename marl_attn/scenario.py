@@ -336,6 +336,86 @@ class Labels(_Model):
     )
 
 
+class LearnerHyper(_Model):
+    """Hyperparameters of one kind of LDE (see marl_attn.agents.learner.LearnerParams for what
+    each does); a field left out (null) keeps the agent kind's default."""
+
+    k_max: int | None = Field(None, ge=1, le=5000, description="components at most")
+    sigma0: float | None = Field(None, gt=0, le=1, description="initial std of a component")
+    beta: float | None = Field(None, gt=0, lt=1, description="novelty: chi2 1 - beta quantile")
+    var_floor: float | None = Field(None, gt=0, description="smallest component variance")
+    gamma: float | None = Field(None, ge=0, le=1, description="critic discount")
+    eta: float | None = Field(None, gt=0, description="association learning rate")
+    eps_w: float | None = Field(None, gt=0, description="smallest association evidence")
+    prior: Literal["tempered", "evidence", "uniform"] | None = Field(
+        None, description="the prior P(a)"
+    )
+    prior_power: float | None = Field(None, ge=0, description="exponent of the tempered prior")
+    kp0: float | None = Field(None, gt=0, description="critic: initial weight variance")
+    kq: float | None = Field(None, ge=0, description="critic: process noise")
+    kr: float | None = Field(None, gt=0, description="critic: observation noise")
+    critic_mode: Literal["auto", "full", "diagonal"] | None = Field(
+        None, description="critic covariance (auto: full up to 128 components)"
+    )
+    critic_backend: Literal["fast", "filterpy"] | None = Field(
+        None, description="critic implementation"
+    )
+    prune: bool | None = Field(None, description="drop old, light components")
+    prune_age: float | None = Field(None, ge=0, description="prune after this many updates")
+    prune_mass: float | None = Field(None, ge=0, description="prune below this soft mass")
+    prune_keep: int | None = Field(None, ge=1, description="never prune below this many")
+    exploration: Literal["temperature", "epsilon"] | None = Field(
+        None, description="how act explores"
+    )
+    tau: float | None = Field(None, gt=0, description="sampling temperature")
+    epsilon: float | None = Field(None, ge=0, le=1, description="epsilon-greedy probability")
+    expert_n0: float | None = Field(None, gt=0, description="expertness: visits for half")
+    expert_r_scale: float | None = Field(None, gt=0, description="expertness: reward scale")
+    split: bool | None = Field(None, description="split where a good action disagrees")
+    split_scale: float | None = Field(None, gt=0, le=1, description="std of a split, x sigma0")
+    demo_eta: float | None = Field(None, gt=0, description="rate of demonstrated actions")
+    rl_eta: float | None = Field(None, gt=0, description="rate of TD-weighted actions")
+    learn_in_phase3: bool | None = Field(None, description="LDEs keep learning in phase 3")
+
+    def given(self) -> dict:
+        """The fields that are set."""
+        return {k: v for k, v in self.model_dump().items() if v is not None}
+
+
+class ACLHyper(_Model):
+    """Hyperparameters of the ACL agent (see marl_attn.agents.acl)."""
+
+    mode: Literal["hindsight", "td"] | None = Field(
+        None, description="hindsight targets (default) or TD from returns (the paper's)"
+    )
+    motor: Literal["product", "learned"] | None = Field(
+        None, description="motor action: argmax of the consulted beliefs' product, or learned"
+    )
+    penalty: float | None = Field(None, ge=0, description="hindsight: a wrong stop's cost")
+    gamma: float | None = Field(None, ge=0, le=1, description="discount across motor steps")
+    gamma_mental: float | None = Field(None, ge=0, le=1, description="across consultations")
+    k_max: int | None = Field(None, ge=1, le=5000, description="components per attended set")
+    sigma0: float | None = Field(None, gt=0, le=1, description="initial std of a component")
+    p0: float | None = Field(None, gt=0, description="option values: initial variance")
+    q: float | None = Field(None, ge=0, description="option values: process noise")
+    r_var: float | None = Field(None, gt=0, description="option values: observation noise")
+    epsilon_start: float | None = Field(None, ge=0, le=1, description="exploration at first")
+    epsilon_end: float | None = Field(None, ge=0, le=1, description="exploration at the end")
+    explore_decisions: int | None = Field(None, ge=1, description="decisions of the decay")
+
+    def given(self) -> dict:
+        return {k: v for k, v in self.model_dump().items() if v is not None}
+
+
+class Learner(_Model):
+    """The learners' hyperparameters per kind of agent."""
+
+    vision: LearnerHyper = Field(default_factory=LearnerHyper, description="the 6 vision LDEs")
+    ir: LearnerHyper = Field(default_factory=LearnerHyper, description="the IR LDE")
+    full_observer: LearnerHyper = Field(default_factory=LearnerHyper)
+    acl: ACLHyper = Field(default_factory=ACLHyper)
+
+
 class Scenario(_Model):
     """A whole scenario: road, robot, camera, obstacles, physics and seed."""
 
@@ -351,6 +431,7 @@ class Scenario(_Model):
     perception: Perception = Field(default_factory=Perception)
     episode: Episode = Field(default_factory=Episode)
     labels: Labels = Field(default_factory=Labels)
+    learner: Learner = Field(default_factory=Learner)
 
     @model_validator(mode="after")
     def _lanes(self) -> Scenario:

@@ -183,3 +183,30 @@ def test_acl_and_ldes_run_in_phase3_respecting_the_mask():
     assert motor == 60 or term["acl"], f"{motor} motor steps in {steps} decision steps"
     assert steps >= 2 * motor, f"every decision has the gist and an act: {steps} / {motor}"
     assert acl.decisions == motor and len(acl.contexts) >= 1
+
+
+def test_every_hyperparameter_is_settable_from_the_scenario():
+    import inspect
+
+    from marl_attn.agents.learner import LearnerParams
+    from marl_attn.scenario import ACLHyper, LearnerHyper
+
+    lde_params = set(LearnerParams.names()) | {"demo_eta", "rl_eta", "learn_in_phase3"}
+    assert set(LearnerHyper.model_fields) == lde_params
+    acl_params = set(inspect.signature(ACLAgent).parameters) - {"costs", "seed"}
+    assert set(ACLHyper.model_fields) == acl_params
+
+
+def test_default_agents_take_the_scenarios_learner_section():
+    from marl_attn.agents.factory import default_agents
+    from marl_attn.scenario import load_scenario
+
+    sc = load_scenario(
+        "paper",
+        **{"learner.vision.sigma0": 0.03, "learner.ir.k_max": 50, "learner.acl.mode": "td"},
+    )
+    agents = default_agents(sc, seed=4)
+    assert agents["lde_mn"].learner.p.sigma0 == 0.03 and agents["lde_rf"].learner.p.k_max == 120
+    assert agents["lde_ir"].learner.p.k_max == 50 and agents["lde_ir"].learner.dim == 8
+    assert agents["full_observer"].learner.dim == 32 and agents["acl"].mode == "td"
+    assert agents["acl"].costs.tolist() == [-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5]

@@ -1,0 +1,32 @@
+"""The default agents for a scenario: Bayesian LDEs, full observer and ACL, with the
+hyperparameters of the scenario's ``learner`` section."""
+
+from __future__ import annotations
+
+from marl_attn.agents.acl import ACLAgent
+from marl_attn.agents.lde import LDEAgent
+
+LDE_DIMS = {"lde_ir": 8}
+
+
+def default_agents(scenario, seed: int = 0, agents=None) -> dict:
+    """{agent id: agent} for the given ids (default: all nine), seeded ``seed + index``."""
+    from marl_attn.spaces import AGENTS, observation_space
+
+    ids = list(AGENTS if agents is None else agents)
+    lrn = scenario.learner
+    out = {}
+    for i, agent in enumerate(ids):
+        if agent == "acl":
+            out[agent] = ACLAgent.for_scenario(scenario, seed=seed + i, **lrn.acl.given())
+            continue
+        space = observation_space(agent, scenario.perception.full_observer_ir)
+        hyper = (
+            lrn.ir
+            if agent == "lde_ir"
+            else lrn.full_observer
+            if agent == "full_observer"
+            else lrn.vision
+        )
+        out[agent] = LDEAgent.for_agent(agent, space.shape[0], seed=seed + i, **hyper.given())
+    return out
