@@ -73,6 +73,8 @@ class ScriptedAdvisor:
         enter_gap: float = 0.15,
         change_time: float = 2.0,
         follow_gap: float = 0.16,
+        change_slope: float = 0.35,
+        lead: float = 0.03,
     ):
         """``track``: the road; ``motor_actions``: the five (left, right) wheel speeds [rad/s]
         in the order fast, left, right, medium, slow; ``control_period`` [s] of one action.
@@ -107,6 +109,10 @@ class ScriptedAdvisor:
         self.enter_gap = enter_gap
         self.change_time = change_time
         self.follow_gap = follow_gap
+        self.change_slope = change_slope
+        self.lead = lead
+        self._lat0 = 0.0
+        self._gain = speed_weight
         self._bind(track, motor_actions, control_period)
         self.lane = 0
 
@@ -176,20 +182,25 @@ class ScriptedAdvisor:
                     return False
         return True
 
-    def _choose_lane(self, others: list[Other]) -> int:
+    def _choose_lane(self, others: list[Other]) -> tuple[int, bool]:
+        """(the lane to drive in, whether to wait: blocked and unable to pass)."""
         if self.lane == 0:
             ahead = [o.ahead for o in others if o.lane == 0 and 0 <= o.ahead <= self.pass_distance]
-            if ahead and self._can_enter(others, 1, min(ahead)):
+            if ahead:
+                if not self._can_enter(others, 1, min(ahead)):
+                    return 0, True
                 self.lane = 1
         elif not self._lane_blocked(others, 0) and self._can_enter(others, 0, 0.0):
             self.lane = 0
-        return self.lane
+        return self.lane, False
 
     # -- planning ------------------------------------------------------------------------
     def __call__(self, truth, sensing=None) -> int:
         others = [o for o in self._others(truth) if abs(o.ahead) < 1.0]
-        lane = self._choose_lane(others)
+        lane, wait = self._choose_lane(others)
+        self._gain = -self.speed_weight if wait else self.speed_weight
         target = self.track.lane_offset(lane)
+        self._lat0 = truth.lateral
         pose = Pose(truth.x, truth.y, truth.yaw)
         hint = None
         best, best_cost = FAST, math.inf
@@ -218,18 +229,25 @@ class ScriptedAdvisor:
         """Cost of being at ``pose`` after ``t`` control periods, and the projection hint."""
         tr = self.track
         pr = tr.project(pose.x, pose.y, hint=hint)
-        e = (pr.lateral - target) / self.lateral_scale
-        tx, ty, _ = tr.pose_at(pr.arc_length + self.lookahead, target)
+        progress = (pr.arc_length - s0 + tr.length / 2) % tr.length - tr.length / 2
+        e = (pr.lateral - self._reference(target, progress)) / self.lateral_scale
+        ahead = progress + self.lookahead
+        tx, ty, _ = tr.pose_at(pr.arc_length + self.lookahead, self._reference(target, ahead))
         want = math.atan2(ty - pose.y, tx - pose.x)
         psi = ((pose.yaw - want + math.pi) % (2 * math.pi) - math.pi) / self.heading_scale
         cost = e * e + psi * psi
         excess = abs(pr.lateral) - self.limit
         if excess > 0:
             cost += 1e3 + (excess / 0.001) ** 2 * 100.0
-        progress = (pr.arc_length - s0 + tr.length / 2) % tr.length - tr.length / 2
-        cost -= self.speed_weight * 10.0 * progress / (self.vmax * self.dt)
+        cost -= self._gain * 10.0 * progress / (self.vmax * self.dt)
         cost += self._traffic_cost(pr.arc_length, pr.lateral, t, others, s0)
         return cost, pr.index
+
+    def _reference(self, target: float, ahead: float) -> float:
+        """[m] the lateral offset to be at ``ahead`` metres down the road: the target lane's
+        centre, reached from the present offset along a slope of at most ``change_slope``."""
+        reach = self.change_slope * (max(ahead, 0.0) + self.lead)
+        return self._lat0 + min(max(target - self._lat0, -reach), reach)
 
     def _traffic_cost(self, s, lat, t, others, s0) -> float:
         """Cost of the other robots' predicted places after ``t`` periods near (s, lat)."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from functools import partial
 
 MODES = {
     "kinematic+analytic": {"physics.drive": "kinematic", "camera.renderer": "analytic"},
@@ -211,9 +212,9 @@ def bench_learner(scenario: str = "paper", steps: int = 2000) -> dict:
         lr, rng = _filled_learner(dim, 64)
         x, xn = rng.random(dim), rng.random(dim)
         result[str(dim)] = {
-            "update_us": round(_us(lambda: lr.update(x, 1, -0.5, xn, False), steps), 1),
-            "belief_us": round(_us(lambda: lr.belief(x), steps), 1),
-            "expertness_us": round(_us(lambda: lr.expertness(x), steps), 1),
+            "update_us": round(_us(partial(lr.update, x, 1, -0.5, xn, False), steps), 1),
+            "belief_us": round(_us(partial(lr.belief, x), steps), 1),
+            "expertness_us": round(_us(partial(lr.expertness, x), steps), 1),
         }
     agents = []
     for dim, kind in [(4, "vision")] * 6 + [(8, "ir"), (32, "full_observer")]:
