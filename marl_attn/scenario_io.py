@@ -22,19 +22,18 @@ Schema of the scenario files.
 from __future__ import annotations
 
 import argparse
-import difflib
 import json
 import re
 import sys
 from pathlib import Path
-from typing import Annotated, Any, NamedTuple, get_args, get_origin
+from typing import Any, NamedTuple
 
 import yaml
-from pydantic import BaseModel, ValidationError
-from pydantic.fields import FieldInfo
+from pydantic import ValidationError
 
 from marl_attn.scenario import Scenario, ScenarioError, bundled_dir, bundled_scenarios
 from marl_attn.scenario_checks import Problem, dotted, find_problems, format_problem, show
+from marl_attn.scenario_messages import pydantic_problems as _pydantic_problems
 
 Loc = tuple[str | int, ...]
 
@@ -361,152 +360,6 @@ def _merged(old: dict, new: Any) -> Any:
 
 
 # -- pydantic errors -> problems ---------------------------------------------------------
-def _pydantic_problems(err: ValidationError) -> list[Problem]:
-    return [_problem(e) for e in err.errors(include_url=False)]
-
-
-def _problem(e: dict) -> Problem:
-    loc: Loc = tuple(e["loc"])
-    kind, given = e["type"], e.get("input", _ABSENT)
-    if kind in ("value_error", "assertion_error"):
-        message = re.sub(r"^(Value|Assertion) error, ", "", e["msg"])
-        if isinstance(given, dict):
-            return _attributed(loc, message, given)
-        return Problem(loc, message, given)
-    if kind == "extra_forbidden":
-        return Problem(loc, _unknown_key(loc), given)
-    if kind == "missing":
-        return Problem(loc, "missing; this field is required")
-    return Problem(loc, _message(kind, e.get("ctx") or {}, loc, e["msg"]), given)
-
-
-def _attributed(loc: Loc, message: str, given: dict) -> Problem:
-    """A model-level error: the validators of scenario.py start the message with the field."""
-    head = message.split(" ", 1)[0]
-    path = tuple(head.split("."))
-    if all(p.isidentifier() for p in path) and _field(loc + path) is not None:
-        value = _dig(given, path)
-        if value is not _ABSENT:
-            return Problem(loc + path, message, value)
-        return Problem(loc + path, message)
-    return Problem(loc, message)
-
-
-def _dig(data: Any, path: tuple[str, ...]) -> Any:
-    for part in path:
-        if not isinstance(data, dict) or part not in data:
-            return _ABSENT
-        data = data[part]
-    return data
-
-
-_BOUNDS = {
-    "greater_than": ("more than", "gt"),
-    "greater_than_equal": ("at least", "ge"),
-    "less_than": ("less than", "lt"),
-    "less_than_equal": ("at most", "le"),
-}
-_TYPES = {
-    "float_type": "must be a number",
-    "float_parsing": "must be a number",
-    "int_type": "must be a whole number",
-    "int_parsing": "must be a whole number",
-    "int_from_float": "must be a whole number, not a fraction",
-    "bool_type": "must be true or false",
-    "bool_parsing": "must be true or false",
-    "string_type": "must be text (put it in quotes)",
-    "list_type": "must be a list ([a, b, ...] or '- item' lines)",
-    "tuple_type": "must be a list ([a, b, ...] or '- item' lines)",
-    "model_type": "must be a section of 'key: value' fields",
-    "model_attributes_type": "must be a section of 'key: value' fields",
-    "dict_type": "must be a section of 'key: value' fields",
-    "finite_number": "must be a finite number (not .inf or .nan)",
-    "invalid_key": "keys must be names (text)",
-}
-
-
-def _message(kind: str, ctx: dict, loc: Loc, fallback: str) -> str:
-    """A message a user can act on for one pydantic error type, with the bound and its unit."""
-    unit = _unit(loc)
-    if kind in _BOUNDS:
-        word, key = _BOUNDS[kind]
-        return f"must be {word} {ctx[key]:g}{' ' + unit if unit else ''}"
-    if kind in _TYPES:
-        text = _TYPES[kind]
-        return f"{text} [{unit}]" if unit and text.startswith("must be a number") else text
-    if kind == "literal_error":
-        return f"must be one of {ctx['expected']}"
-    if kind == "too_short":
-        return f"needs at least {ctx['min_length']} items, not {ctx['actual_length']}"
-    if kind == "too_long":
-        return f"takes at most {ctx['max_length']} items, not {ctx['actual_length']}"
-    return fallback
-
-
-def _unknown_key(loc: Loc) -> str:
-    known = _keys(loc[:-1])
-    if not known:
-        return "unknown key"
-    close = difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.6)
-    if close:
-        return f"unknown key; did you mean {close[0]!r}?"
-    return f"unknown key; the keys here are {', '.join(known)}"
-
-
-# -- the models, walked by field path ----------------------------------------------------
-def _strip(annotation: Any) -> Any:
-    while get_origin(annotation) is Annotated:
-        annotation = get_args(annotation)[0]
-    return annotation
-
-
-def _walk(loc: Loc) -> tuple[FieldInfo | None, Any] | None:
-    """(the last model field on the path, the annotation at its end), None if no such path."""
-    annotation: Any = Scenario
-    info: FieldInfo | None = None
-    for part in loc:
-        annotation = _strip(annotation)
-        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-            if not isinstance(part, str) or part not in annotation.model_fields:
-                return None
-            info = annotation.model_fields[part]
-            annotation = info.annotation
-        elif get_origin(annotation) in (list, tuple) and isinstance(part, int):
-            args = [a for a in get_args(annotation) if a is not Ellipsis]
-            if not args:
-                return None
-            annotation = (
-                args[0] if get_origin(annotation) is list else args[min(part, len(args) - 1)]
-            )
-        else:
-            return None
-    return info, _strip(annotation)
-
-
-def _field(loc: Loc) -> FieldInfo | None:
-    found = _walk(loc)
-    return None if found is None else found[0]
-
-
-def _keys(loc: Loc) -> list[str]:
-    """The field names of the section at ``loc`` (empty if it is not a section)."""
-    found = _walk(loc)
-    if found is None:
-        return []
-    annotation = found[1]
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return list(annotation.model_fields)
-    return []
-
-
-def _unit(loc: Loc) -> str:
-    """The unit of a field, from the ``[unit]`` its description starts with ("" if none)."""
-    info = _field(loc)
-    m = re.match(r"\[([^\]]+)\]", (info.description or "") if info else "")
-    return m.group(1) if m else ""
-
-
-# -- geometry ----------------------------------------------------------------------------
 def _geometric_problems(scenario: Scenario) -> list[Problem]:
     try:
         return find_problems(scenario)
