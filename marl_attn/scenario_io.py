@@ -37,7 +37,6 @@ from marl_attn.scenario_messages import pydantic_problems as _pydantic_problems
 
 Loc = tuple[str | int, ...]
 
-_ABSENT = object()
 _OVERRIDE_KEY = (True, 0)  # problem lines sort by (from an override, line in the file)
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
 _MAX_DEPTH = 64  # YAML nesting followed when recording lines (aliases can make cycles)
