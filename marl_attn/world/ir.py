@@ -90,6 +90,7 @@ class IRSensors:
         self._local = SENSORS[:, :2]
         self._dirs = np.stack([np.cos(rad), np.sin(rad)], axis=1)
         self._idle = lookup(np.full(8, np.inf))
+        self._idle_sigma = self._idle[0] * self._idle[1]
 
     def read(self, x: float, y: float, yaw: float, cast: bool = True) -> np.ndarray:
         """(8,) raw readings at a ground pose; ``cast=False`` when nothing is in range."""
@@ -117,6 +118,10 @@ class IRSensors:
             value, frac = lookup(dist)
         else:
             value, frac = self._idle
+            if self.noise:
+                # 67.19 +- 3.3: no clipping can bite (0 and 4095 are over 20 sigma away).
+                return value + self.rng.standard_normal(8) * self._idle_sigma
+            return value.copy()
         if self.noise:
             value = value + self.rng.standard_normal(8) * frac * value
             np.minimum(np.maximum(value, 0.0, out=value), MAX_RAW, out=value)

@@ -23,6 +23,7 @@ from marl_attn.world.records import GroundTruth, Sensing
 from marl_attn.world.track import Track, TrackSpec
 
 _INV_RAW = 1.0 / MAX_RAW
+_IR_REACH = SENSOR_REACH + RANGE + epuck.BODY_RADIUS  # [m] beyond it no ray meets a body
 LOOKAHEAD = 0.3  # [m] of road over which ``curvature_ahead`` is averaged
 CONTACT_MARGIN = 0.004  # [m] bodies closer than this are checked for contact
 _FOOTPRINT = np.array(
@@ -185,20 +186,21 @@ class World:
             self.sync()
         classes = self.renderer.render(x, y, yaw, boxes)
         # A ray cannot reach a body farther than its range: cast only when one is that close.
-        reach = SENSOR_REACH + RANGE + epuck.BODY_RADIUS
-        cast = any(math.hypot(o.x - x, o.y - y) < reach for o in self.obstacles)
+        dists = [math.hypot(o.x - x, o.y - y) for o in self.obstacles]
+        cast = bool(dists) and min(dists) < _IR_REACH
         if cast:
             self.sync()
         raw = self.ir.read(x, y, yaw, cast=cast)
         self.sensing = Sensing(self.camera.region_fractions(classes), raw, raw * _INV_RAW, classes)
-        self._update_truth()
+        self._update_truth(dists)
         return self.sensing
 
     def sense(self) -> Sensing:
         """The sensing of the current state (as returned by the last reset or step)."""
         return self.sensing
 
-    def _update_truth(self) -> None:
+    def _update_truth(self, dists: list[float]) -> None:
+        """The ground truth after a step; ``dists``: centre distances to the obstacles."""
         x, y, yaw = self.pose.x, self.pose.y, self.pose.yaw
         tr = self.track
         prev = self._proj
@@ -219,12 +221,11 @@ class World:
             on_road = tr.inside_fraction(_FOOTPRINT @ np.array([[c, s], [-s, c]]) + (x, y))
         lane = -1 if abs(proj.lateral) > hw else (0 if proj.lateral < 0 else 1)
         gap, side, bearing, idx = math.inf, "none", 0.0, -1
-        for i, o in enumerate(self.obstacles):
-            d = math.hypot(o.x - x, o.y - y) - 2 * epuck.BODY_RADIUS
-            if d < gap:
-                gap, idx = d, i
-                bearing = _wrap(math.atan2(o.y - y, o.x - x) - yaw)
-        if idx >= 0:
+        if dists:
+            idx = min(range(len(dists)), key=dists.__getitem__)
+            o = self.obstacles[idx]
+            gap = dists[idx] - 2 * epuck.BODY_RADIUS
+            bearing = _wrap(math.atan2(o.y - y, o.x - x) - yaw)
             side = _side(bearing)
         v, w = epuck.body_velocity(self.wheels)
         self.truth = GroundTruth(
