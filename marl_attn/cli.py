@@ -1,6 +1,8 @@
 """The ``marl-attn`` command line.
 
-Subcommands: ``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
+Subcommands: ``train [SCENARIO]`` trains the three phases and writes the report;
+``evaluate RUN_DIR`` / ``plot RUN_DIR`` redo a run's evaluation or figures;
+``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
 draws the road and the robot's camera view; ``bench world`` / ``bench env`` / ``bench learner``
 time the world's step, the env's own cost over it, and the learners.
 Errors a user can cause are one line on stderr and exit code 2, never a traceback.
@@ -19,6 +21,34 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+
+    t = sub.add_parser(
+        "train",
+        help="train the three phases, evaluate, write report.md, summary.json and figures",
+        description="Train on a scenario (default: the paper's), evaluate the ACL and the "
+        "baselines greedily, and write the report. Example: marl-attn train paper --seed 1",
+    )
+    t.add_argument("scenario", nargs="?", default="paper", help="bundled name or YAML path")
+    t.add_argument("--out", default=None, help="run directory (default runs/SCENARIO-TIME)")
+    t.add_argument("--seed", type=int, default=0, help="seed of the run")
+    t.add_argument("--quick", action="store_true", help="a short schedule (tests, tutorials)")
+    t.add_argument("--resume", action="store_true", help="continue a stopped run in --out")
+    t.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+    e = sub.add_parser(
+        "evaluate",
+        help="re-evaluate a run's checkpoint and rewrite its report",
+        description="Example: marl-attn evaluate runs/paper-20261213-120000 --episodes 5",
+    )
+    e.add_argument("run_dir")
+    e.add_argument("--episodes", type=int, default=None, help="greedy episodes per policy")
+
+    pl = sub.add_parser(
+        "plot",
+        help="redraw a run's figures and report from its files",
+        description="Example: marl-attn plot runs/paper-20261213-120000",
+    )
+    pl.add_argument("run_dir")
 
     v = sub.add_parser("validate", help="check scenario files; print ok or one line a problem")
     v.add_argument("files", nargs="+", metavar="FILE")
@@ -47,6 +77,37 @@ def main(argv: list[str] | None = None) -> int:
     from marl_attn.scenario import ScenarioError
 
     try:
+        if args.command == "train":
+            from marl_attn.main_job import train
+
+            if args.resume and args.out is None:
+                raise ValueError("--resume needs --out RUN_DIR (the run to continue)")
+            summary = train(
+                args.scenario,
+                out=args.out,
+                seed=args.seed,
+                quick=args.quick,
+                resume=args.resume,
+                progress=not args.no_progress,
+                command="marl-attn " + " ".join(argv if argv is not None else sys.argv[1:]),
+            )
+            acl = summary.get("acl", {})
+            print(
+                f"ACL: {acl.get('consultations_per_motor_step', float('nan')):.2f} "
+                f"consultations / motor step, motor reward / step "
+                f"{acl.get('motor_reward_per_step', float('nan')):.3f}; report in "
+                f"{summary['run'].get('run_dir', '')}"
+            )
+            return 0
+        if args.command in ("evaluate", "plot"):
+            from marl_attn.run_files import evaluate_run, plot_run
+
+            if args.command == "evaluate":
+                path = evaluate_run(args.run_dir, episodes=args.episodes)
+            else:
+                path = plot_run(args.run_dir)
+            print(f"wrote {path}")
+            return 0
         if args.command == "validate":
             from marl_attn.scenario_io import validate_files
 
@@ -80,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
         for line in e.problems:
             print(line, file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"marl-attn {args.command}: interrupted", file=sys.stderr)
+        return 130
     except (OSError, ValueError) as e:
         print(f"marl-attn {args.command}: {e}", file=sys.stderr)
         return 2

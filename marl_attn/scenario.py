@@ -416,6 +416,53 @@ class Learner(_Model):
     acl: ACLHyper = Field(default_factory=ACLHyper)
 
 
+class Quick(_Model):
+    """The short schedule of ``--quick`` (tests and tutorials)."""
+
+    phase1_episodes: int = Field(1, ge=0, description="phase-1 episodes")
+    phase2_episodes: int = Field(1, ge=0, description="phase-2 episodes")
+    phase3_episodes: int = Field(2, ge=0, description="phase-3 episodes")
+    evaluation_episodes: int = Field(1, ge=1, description="greedy episodes per policy")
+    max_motor_steps: int = Field(200, ge=1, description="motor steps an episode at most")
+
+
+class Phases(_Model):
+    """The three-phase curriculum (paper section III) and the evaluation after it."""
+
+    phase1_episodes: int = Field(8, ge=0, description="episodes in which the advisor drives")
+    phase2_fusion: Literal["max_expertness", "product"] = Field(
+        "max_expertness", description="the fusion rule of phase 2 (the paper's: max)"
+    )
+    phase2_min_episodes: int = Field(1, ge=0, description="phase-2 episodes at least")
+    phase2_max_episodes: int = Field(4, ge=0, description="phase-2 episodes at most")
+    phase2_tolerance: float = Field(
+        0.05,
+        ge=0.0,
+        description="phase 2 has converged when the motor reward per step of an episode "
+        "differs from the previous one's by less than this",
+    )
+    phase3_episodes: int = Field(20, ge=0, description="episodes in which the ACL drives")
+    evaluation_episodes: int = Field(5, ge=1, description="greedy episodes per policy")
+    checkpoint_every: int = Field(5, ge=1, description="checkpoint every this many episodes")
+    fixed_consultations: list[
+        Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"]
+    ] = Field(
+        ["lde_mn", "lde_mf", "lde_ir"],
+        min_length=1,
+        description="the fixed attention baseline's consultations every decision",
+    )
+    quick: Quick = Field(default_factory=Quick)
+
+    @model_validator(mode="after")
+    def _phase2(self) -> Phases:
+        if self.phase2_min_episodes > self.phase2_max_episodes:
+            raise ValueError(
+                f"phase2_min_episodes {self.phase2_min_episodes} exceeds phase2_max_episodes "
+                f"{self.phase2_max_episodes}"
+            )
+        return self
+
+
 class Scenario(_Model):
     """A whole scenario: road, robot, camera, obstacles, physics and seed."""
 
@@ -432,6 +479,7 @@ class Scenario(_Model):
     episode: Episode = Field(default_factory=Episode)
     labels: Labels = Field(default_factory=Labels)
     learner: Learner = Field(default_factory=Learner)
+    phases: Phases = Field(default_factory=Phases)
 
     @model_validator(mode="after")
     def _lanes(self) -> Scenario:

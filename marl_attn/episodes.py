@@ -1,0 +1,148 @@
+"""One episode of any policies in the env, and what it measured.
+
+:func:`run_episode` drives the env with a dict of agents that follow the agent protocol
+(``act`` / ``learn``), calling ``learn`` after every step when asked, and returns an
+:class:`EpisodeStats` with the numbers of the report: motor reward, perceptual cost, motor
+steps, consultations per motor step and their histogram, laps, collisions, off-road steps,
+and the situation-by-LDE consultation counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from marl_attn.task import LDES, SITUATIONS
+
+HIST_BINS = 8  # consultations per decision: 0 .. 7
+
+
+@dataclass
+class EpisodeStats:
+    """What one episode measured (rewards summed over the episode)."""
+
+    phase: int = 0
+    motor_reward: float = 0.0
+    perceptual_cost: float = 0.0
+    motor_steps: int = 0
+    decision_steps: int = 0
+    consultations: int = 0
+    laps: float = 0.0
+    collisions: int = 0
+    off_road_steps: int = 0
+    end: str = ""
+    histogram: list[int] = field(default_factory=lambda: [0] * HIST_BINS)
+    #: situation -> LDE -> consultations (every consultation, the gist included)
+    attention: dict = field(default_factory=dict)
+    #: situation -> LDE -> decisions whose first look after the gist was that LDE
+    first_look: dict = field(default_factory=dict)
+    #: situation -> decisions
+    situations: dict = field(default_factory=dict)
+
+    @property
+    def total(self) -> float:
+        return self.motor_reward + self.perceptual_cost
+
+    def per_step(self) -> dict:
+        n = max(1, self.motor_steps)
+        return {
+            "motor_reward_per_step": self.motor_reward / n,
+            "perceptual_cost_per_step": self.perceptual_cost / n,
+            "total_per_step": self.total / n,
+            "consultations_per_motor_step": self.consultations / n,
+        }
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["total"] = self.total
+        d.update(self.per_step())
+        return d
+
+
+def _count(table: dict, situation: str, lde: str) -> None:
+    row = table.setdefault(situation, {})
+    row[lde] = row.get(lde, 0) + 1
+
+
+def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None) -> EpisodeStats:
+    """Play one episode; ``agents`` maps every live agent id to a policy."""
+    options = {"phase": phase} if phase is not None else None
+    obs, infos = env.reset(seed=seed, options=options)
+    stats = EpisodeStats(phase=env.phase)
+    prev = {a: None for a in env.agents}
+    decision_situation = None
+    first = 2 if env.scenario.perception.gist else 1  # the first free look of a decision
+    while env.agents:
+        live = list(env.agents)
+        actions = {a: agents[a].act(obs[a], prev[a]) for a in live}
+        nobs, rewards, terms, truncs, infos = env.step(actions)
+        info = infos[live[0]]
+        if learn:
+            for a in live:
+                agents[a].learn(obs[a], actions[a], rewards[a], nobs[a], terms[a], truncs[a],
+                                infos[a])  # fmt: skip
+        stats.decision_steps += 1
+        if env.phase == 3 and "acl" in actions:
+            act = int(actions["acl"])
+            if decision_situation is None:
+                decision_situation = info["situation"]
+            if act < len(LDES):
+                stats.perceptual_cost += info["perceptual_cost"]
+                stats.consultations += 1
+                _count(stats.attention, decision_situation, LDES[act])
+                if info["consultations"] == first:
+                    _count(stats.first_look, decision_situation, LDES[act])
+        if info["motor_step"]:
+            stats.motor_steps += 1
+            stats.motor_reward += info["motor_reward"]
+            truth = info["truth"]
+            stats.collisions += bool(truth["collision"])
+            stats.off_road_steps += truth["footprint_on_road"] < 1.0
+            stats.laps = truth["laps"]
+            if env.phase == 3:
+                k = min(info["consultations"], HIST_BINS - 1)
+                stats.histogram[k] += 1
+                sit = decision_situation or info["situation"]
+                stats.situations[sit] = stats.situations.get(sit, 0) + 1
+                decision_situation = None
+            stats.end = info.get("end", "")
+        obs, prev = nobs, infos
+    return stats
+
+
+def merge_tables(tables: list[dict]) -> dict:
+    """Sum situation -> LDE -> count tables."""
+    out: dict = {}
+    for t in tables:
+        for sit, row in t.items():
+            dst = out.setdefault(sit, {})
+            for lde, n in row.items():
+                dst[lde] = dst.get(lde, 0) + n
+    return out
+
+
+def summarise(episodes: list[EpisodeStats]) -> dict:
+    """Means over episodes, per motor step where it says so, as the report shows them."""
+    if not episodes:
+        return {}
+    steps = sum(e.motor_steps for e in episodes) or 1
+    hist = np.sum([e.histogram for e in episodes], axis=0)
+    return {
+        "episodes": len(episodes),
+        "motor_steps": steps,
+        "motor_reward_per_step": sum(e.motor_reward for e in episodes) / steps,
+        "perceptual_cost_per_step": sum(e.perceptual_cost for e in episodes) / steps,
+        "total_per_step": sum(e.total for e in episodes) / steps,
+        "consultations_per_motor_step": sum(e.consultations for e in episodes) / steps,
+        "laps_per_episode": float(np.mean([e.laps for e in episodes])),
+        "collisions_per_episode": float(np.mean([e.collisions for e in episodes])),
+        "off_road_steps_per_episode": float(np.mean([e.off_road_steps for e in episodes])),
+        "histogram": hist.astype(int).tolist(),
+        "attention": merge_tables([e.attention for e in episodes]),
+        "first_look": merge_tables([e.first_look for e in episodes]),
+        "situations": merge_tables([{"all": e.situations} for e in episodes]).get("all", {}),
+    }
+
+
+SITUATION_ORDER = SITUATIONS

@@ -1,0 +1,120 @@
+"""The main job: train all three phases on a scenario, evaluate, write the report.
+
+``train(scenario, out, seed, quick, resume)`` is what ``marl-attn train`` runs: the
+:class:`~marl_attn.training.Runner` with a progress bar per phase, then the greedy
+evaluation of the ACL and the baselines (:mod:`marl_attn.evaluation`), then
+``report.md``, ``summary.json`` and the figures (:mod:`marl_attn.report`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from datetime import datetime
+from pathlib import Path
+
+PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "phase 3 (ACL)"}
+
+
+def departures(scenario) -> list[str]:
+    """How this run differs from the paper, from the scenario's settings."""
+    out = []
+    p, lrn = scenario.perception, scenario.learner
+    if p.gist != "lde_mn":
+        out.append(f"the gist (default consultation) is {p.gist}, not the paper's lde_mn")
+    mode = lrn.acl.mode or "hindsight"
+    if mode == "hindsight":
+        out.append(
+            "the ACL's consultation values are learned from hindsight targets (every LDE's "
+            "belief is known after each decision; a stop is wrong when its action differs "
+            "from the product of all seven beliefs), not from returns alone"
+        )
+    if (lrn.acl.motor or "product") == "product":
+        out.append(
+            "the ACL's motor action is the argmax of the product of the consulted LDEs' "
+            "beliefs (decision fusion by product), not a learned motor choice"
+        )
+    out.append(
+        "the LDEs learn the advisor's actions as demonstrations (u = 1) in phase 1 and at a "
+        "much smaller rate from TD-weighted motor rewards afterwards"
+    )
+    if scenario.phases.phase2_fusion != "max_expertness":
+        out.append(f"phase 2 fuses by {scenario.phases.phase2_fusion}, not the max rule")
+    return out
+
+
+def _progress():
+    try:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    except ImportError:  # pragma: no cover
+        return None, None
+    prog = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} episodes"),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+    )
+    tasks: dict[int, int] = {}
+
+    def update(phase, episode, total, stats):
+        if phase not in tasks:
+            tasks[phase] = prog.add_task(PHASE_NAMES[phase], total=total, info="")
+        ps = stats.per_step()
+        info = f"motor reward/step {ps['motor_reward_per_step']:.3f}"
+        if phase == 3:
+            info += f", consultations/step {ps['consultations_per_motor_step']:.2f}"
+        prog.update(tasks[phase], completed=episode, total=total, info=info)
+
+    return prog, update
+
+
+def default_run_dir(scenario_name: str) -> Path:
+    return Path("runs") / f"{scenario_name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+
+
+def train(
+    scenario="paper",
+    out=None,
+    seed: int = 0,
+    quick: bool = False,
+    resume: bool = False,
+    agents: dict | None = None,
+    progress: bool = True,
+    command: str = "",
+) -> dict:
+    """Train, evaluate and report; returns the summary (also in ``out/summary.json``)."""
+    from marl_attn.evaluation import evaluate
+    from marl_attn.report import write_report
+    from marl_attn.scenario import load_scenario
+    from marl_attn.training import Runner, read_metrics
+
+    sc = load_scenario(scenario)
+    run_dir = Path(out) if out is not None else default_run_dir(sc.name)
+    prog, update = _progress() if progress else (None, None)
+    runner = Runner(sc, run_dir, seed=seed, agents=agents, quick=quick, progress=update)
+    t0 = time.perf_counter()
+    if prog is not None:
+        with prog:
+            runner.run(resume=resume)
+    else:
+        runner.run(resume=resume)
+    train_s = time.perf_counter() - t0
+    episodes = runner.schedule.evaluation
+    evaluation = evaluate(runner.env, runner.agents, seed, episodes)
+    meta = {
+        "scenario": sc.name,
+        "seed": seed,
+        "quick": quick,
+        "command": command
+        or f"marl-attn train {scenario} --seed {seed}" + (" --quick" if quick else ""),
+        "evaluation_episodes": episodes,
+        "train_seconds": round(train_s, 1),
+        "total_seconds": round(time.perf_counter() - t0, 1),
+        "departures": departures(runner.scenario),
+        "run_dir": str(run_dir),
+    }
+    summary = write_report(run_dir, read_metrics(run_dir), evaluation, meta)
+    (run_dir / "DONE").write_text(json.dumps({"summary": "summary.json"}))
+    runner.env.close()
+    return summary

@@ -1,0 +1,193 @@
+"""The three-phase curriculum over any policies, with checkpoints, resumption and metrics.
+
+Phase 1: the advisor drives and the LDEs and the full observer learn its demonstrated
+actions; phase 2: the fusion rule drives (max expertness by default) until the motor reward
+per step settles or an episode limit; phase 3: the ACL drives and the LDEs keep learning.
+Every episode appends one JSON line to ``RUN_DIR/metrics.jsonl``. Every
+``phases.checkpoint_every`` episodes and at each phase boundary, ``RUN_DIR/checkpoint/``
+gets every agent's file and the runner's state, written atomically (a new directory, then a
+rename). Each episode is seeded from the run's seed, its phase and its index, and every
+learner keeps its random stream in its file, so a run stopped and resumed (``resume=True``)
+writes the same metrics as one never stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import zlib
+from pathlib import Path
+
+from marl_attn.episodes import EpisodeStats, run_episode
+from marl_attn.task import LDES
+
+STATE = "state.json"
+METRICS = "metrics.jsonl"
+FORMAT = "marl_attn.run/1"
+
+
+def episode_seed(seed: int, phase: int, episode: int) -> int:
+    """A seed for an episode, the same on every machine (crc32, not Python's hash)."""
+    return zlib.crc32(f"{seed}:{phase}:{episode}".encode()) & 0x7FFFFFFF
+
+
+class Schedule:
+    """Episodes per phase, from the scenario's ``phases`` section (``quick`` for --quick)."""
+
+    def __init__(self, phases, quick: bool):
+        q = phases.quick
+        self.phase1 = q.phase1_episodes if quick else phases.phase1_episodes
+        self.phase2_min = (
+            min(q.phase2_episodes, phases.phase2_min_episodes)
+            if quick
+            else (phases.phase2_min_episodes)
+        )
+        self.phase2_max = q.phase2_episodes if quick else phases.phase2_max_episodes
+        self.phase3 = q.phase3_episodes if quick else phases.phase3_episodes
+        self.evaluation = q.evaluation_episodes if quick else phases.evaluation_episodes
+        self.tolerance = phases.phase2_tolerance
+        self.checkpoint_every = phases.checkpoint_every
+
+
+class Runner:
+    """Trains ``agents`` (all nine ids; missing ones get the Bayesian defaults) on a scenario."""
+
+    def __init__(self, scenario, run_dir, seed: int = 0, agents: dict | None = None,
+                 quick: bool = False, progress=None):  # fmt: skip
+        from marl_attn.agents.factory import default_agents
+        from marl_attn.road_env import RoadParallelEnv
+
+        self.quick = quick
+        overrides = {}
+        if quick:
+            overrides["episode.max_motor_steps"] = scenario.phases.quick.max_motor_steps
+        self.env = RoadParallelEnv(
+            scenario, phase=1, fusion=scenario.phases.phase2_fusion, seed=seed,
+            overrides=overrides,
+        )  # fmt: skip
+        self.scenario = self.env.scenario
+        self.run_dir = Path(run_dir)
+        self.seed = seed
+        given = dict(agents or {})
+        missing = [a for a in (*LDES, "full_observer", "acl") if a not in given]
+        self.agents = {**default_agents(self.scenario, seed=seed, agents=missing), **given}
+        self.schedule = Schedule(self.scenario.phases, quick)
+        self.progress = progress  # callable(phase, episode, total, stats) or None
+        self.state = {"format": FORMAT, "phase": 1, "episode": 0, "metrics_lines": 0,
+                      "phase2_last": None, "done": False, "seed": seed, "quick": quick}  # fmt: skip
+
+    # -- the curriculum ------------------------------------------------------------------
+    def run(self, resume: bool = False) -> dict:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if resume and (self.run_dir / "checkpoint" / STATE).exists():
+            self._restore()
+        elif (self.run_dir / METRICS).exists() and not resume:
+            raise FileExistsError(
+                f"{self.run_dir} already holds a run; use --resume to continue it or --out "
+                f"to choose another directory"
+            )
+        else:
+            (self.run_dir / METRICS).write_text("")
+            (self.run_dir / "scenario.json").write_text(self.scenario.model_dump_json(indent=2))
+        while not self.state["done"]:
+            self._next_episode()
+        return self.state
+
+    def _next_episode(self) -> None:
+        st, sch = self.state, self.schedule
+        phase, k = st["phase"], st["episode"]
+        limit = {1: sch.phase1, 2: sch.phase2_max, 3: sch.phase3}[phase]
+        if k >= limit or (phase == 2 and self._phase2_converged()):
+            self._end_phase()
+            return
+        stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
+                            learn=True, phase=phase)  # fmt: skip
+        self._record(stats, k)
+        st["episode"] = k + 1
+        if phase == 2:
+            st["phase2_prev"], st["phase2_last"] = (
+                st.get("phase2_last"),
+                stats.per_step()["motor_reward_per_step"],
+            )
+        if self.progress:
+            self.progress(phase, k + 1, limit, stats)
+        if (k + 1) % sch.checkpoint_every == 0:
+            self.checkpoint()
+
+    def _phase2_converged(self) -> bool:
+        st = self.state
+        if st["episode"] < max(2, self.schedule.phase2_min):
+            return False
+        prev, last = st.get("phase2_prev"), st.get("phase2_last")
+        return prev is not None and abs(last - prev) < self.schedule.tolerance
+
+    def _end_phase(self) -> None:
+        st = self.state
+        if st["phase"] == 3:
+            st["done"] = True
+        else:
+            st["phase"] += 1
+            st["episode"] = 0
+        self.checkpoint()
+
+    def _live(self, phase: int) -> dict:
+        ids = (*LDES, "full_observer") if phase < 3 else (*LDES, "acl")
+        return {a: self.agents[a] for a in ids}
+
+    def _record(self, stats: EpisodeStats, episode: int) -> None:
+        line = {"episode": episode, **stats.to_json()}
+        with open(self.run_dir / METRICS, "a") as f:
+            f.write(json.dumps(line) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        self.state["metrics_lines"] += 1
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def checkpoint(self) -> Path:
+        """Every agent and the runner's state into ``checkpoint/``, atomically."""
+        final = self.run_dir / "checkpoint"
+        tmp = self.run_dir / "checkpoint.tmp"
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        for agent, policy in self.agents.items():
+            policy.save(tmp / f"{agent}.npz")
+        (tmp / STATE).write_text(json.dumps(self.state, indent=2))
+        old = self.run_dir / "checkpoint.old"
+        if old.exists():
+            shutil.rmtree(old)
+        if final.exists():
+            final.rename(old)
+        tmp.rename(final)
+        if old.exists():
+            shutil.rmtree(old)
+        return final
+
+    def _restore(self) -> None:
+        ck = self.run_dir / "checkpoint"
+        state = json.loads((ck / STATE).read_text())
+        if state.get("format") != FORMAT:
+            raise ValueError(f"{ck}: not a marl_attn checkpoint ({state.get('format')!r})")
+        if state["seed"] != self.seed or state["quick"] != self.quick:
+            raise ValueError(
+                f"{ck} was made with seed {state['seed']} quick={state['quick']}; resume "
+                f"with the same flags (got seed {self.seed} quick={self.quick})"
+            )
+        for agent, policy in self.agents.items():
+            loaded = policy.load(ck / f"{agent}.npz")
+            if loaded is not None and loaded is not policy:
+                self.agents[agent] = loaded
+        self.state = state
+        # Metrics written after the checkpoint are replayed: drop them.
+        path = self.run_dir / METRICS
+        lines = path.read_text().splitlines(keepends=True)[: state["metrics_lines"]]
+        tmp = path.with_name(METRICS + ".tmp")
+        tmp.write_text("".join(lines))
+        os.replace(tmp, path)
+
+
+def read_metrics(run_dir) -> list[dict]:
+    """The episodes of a run, in order."""
+    path = Path(run_dir) / METRICS
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
