@@ -1,0 +1,134 @@
+"""The three-phase runner: the quick main job, checkpoints, a real kill and resume, plug-ins."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from marl_attn.baselines import FixedConsultations
+from marl_attn.main_job import train
+from marl_attn.scenario import load_scenario
+from marl_attn.training import Runner, read_metrics
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "quick"
+    summary = train("paper", out=out, seed=0, quick=True, progress=False)
+    return out, summary
+
+
+def test_quick_main_job_writes_report_summary_and_figures(quick_run):
+    out, summary = quick_run
+    for name in ("report.md", "summary.json", "fig4_reward.png", "fig5_histogram.png",
+                 "metrics.jsonl", "scenario.json", "checkpoint/state.json",
+                 "checkpoint/acl.npz", "checkpoint/lde_ir.npz"):  # fmt: skip
+        assert (out / name).exists(), f"{name} missing in {sorted(os.listdir(out))}"
+    on_disk = json.loads((out / "summary.json").read_text())
+    for policy in ("acl", "full_observer", "fusion", "advisor", "random", "fixed_attention",
+                   "random_attention"):  # fmt: skip
+        assert policy in on_disk, policy
+        assert on_disk[policy]["motor_steps"] > 0
+    assert on_disk["full_observer"]["consultations_per_motor_step"] == 7.0
+    fo = on_disk["full_observer"]
+    assert fo["adjusted_total_per_step"] == pytest.approx(fo["motor_reward_per_step"] - 14.0)
+    assert 1.0 <= on_disk["acl"]["consultations_per_motor_step"] <= 7.0
+    assert on_disk["fixed_attention"]["consultations_per_motor_step"] == pytest.approx(3.0)
+    assert on_disk["advisor"]["collisions_per_episode"] == 0
+    report = (out / "report.md").read_text()
+    assert "Fig. 4" in report and "Departures from the paper" in report
+    assert summary["acl"] == on_disk["acl"]
+
+
+def test_quick_schedule_runs_every_phase_in_order(quick_run):
+    out, _ = quick_run
+    phases = [m["phase"] for m in read_metrics(out)]
+    sc = load_scenario("paper").phases.quick
+    assert phases == [1] * sc.phase1_episodes + [2] * sc.phase2_episodes + [3] * sc.phase3_episodes
+    p3 = [m for m in read_metrics(out) if m["phase"] == 3]
+    assert all(sum(m["histogram"]) == m["motor_steps"] for m in p3), "a decision per motor step"
+    assert all(m["consultations"] >= m["motor_steps"] for m in p3), "the gist every decision"
+
+
+def test_an_existing_run_is_not_overwritten(quick_run):
+    out, _ = quick_run
+    with pytest.raises(FileExistsError, match="--resume"):
+        Runner(load_scenario("paper"), out, quick=True).run()
+
+
+def test_a_users_acl_plugs_into_the_runner(tmp_path):
+    fixed = FixedConsultations(["lde_mn", "lde_ir"])
+    runner = Runner(load_scenario("paper"), tmp_path / "r", seed=1, quick=True,
+                    agents={"acl": fixed})  # fmt: skip
+    runner.run()
+    p3 = [m for m in read_metrics(tmp_path / "r") if m["phase"] == 3]
+    assert p3 and all(m["consultations_per_motor_step"] == pytest.approx(2.0) for m in p3)
+
+
+SCENARIO = """
+name: resume-test
+track:
+  control_points: [[0.0, 0.0], [0.8, -0.05], [1.5, 0.1], [1.95, 0.5], [1.9, 1.05], [1.45, 1.25],
+                   [1.05, 1.0], [0.65, 0.95], [0.35, 1.4], [-0.2, 1.5], [-0.6, 1.1],
+                   [-0.55, 0.45]]
+obstacles:
+  - {arc_length: 1.6, lane: 0}
+phases:
+  checkpoint_every: 1
+  quick: {phase1_episodes: 2, phase2_episodes: 1, phase3_episodes: 4, max_motor_steps: 120}
+"""
+
+
+def _train_cmd(scenario: Path, out: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "marl_attn.cli", "train", str(scenario), "--quick",
+            "--seed", "5", "--out", str(out), "--no-progress", *extra]  # fmt: skip
+
+
+def test_a_run_killed_mid_phase_and_resumed_writes_the_same_metrics(tmp_path):
+    scenario = tmp_path / "resume.yaml"
+    scenario.write_text(SCENARIO)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    whole = tmp_path / "whole"
+    subprocess.run(_train_cmd(scenario, whole), check=True, env=env, capture_output=True,
+                   timeout=300)  # fmt: skip
+    cut = tmp_path / "cut"
+    child = subprocess.Popen(_train_cmd(scenario, cut), env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)  # fmt: skip
+    metrics = cut / "metrics.jsonl"
+    deadline = time.monotonic() + 240
+    # Kill it in phase 3, after at least one phase-3 checkpoint.
+    while time.monotonic() < deadline:
+        lines = metrics.read_text().splitlines() if metrics.exists() else []
+        if sum('"phase": 3' in line for line in lines) >= 2:
+            break
+        time.sleep(0.05)
+    child.send_signal(signal.SIGKILL)
+    child.wait(timeout=30)
+    killed_at = len(metrics.read_text().splitlines())
+    assert killed_at < 7, f"the child finished ({killed_at} episodes) before it was killed"
+    subprocess.run(_train_cmd(scenario, cut, "--resume"), check=True, env=env,
+                   capture_output=True, timeout=300)  # fmt: skip
+    a = (whole / "metrics.jsonl").read_text().splitlines()
+    b = metrics.read_text().splitlines()
+    assert len(a) == len(b) == 7, (len(a), len(b))
+    assert a == b, f"killed after {killed_at} episodes; the resumed metrics differ"
+    assert (
+        json.loads((whole / "summary.json").read_text())["acl"]
+        == json.loads((cut / "summary.json").read_text())["acl"]
+    )
+
+
+def test_resume_with_other_flags_is_refused(tmp_path, quick_run):
+    out, _ = quick_run
+    runner = Runner(load_scenario("paper"), out, seed=99, quick=True)
+    with pytest.raises(ValueError, match="same flags"):
+        runner.run(resume=True)
