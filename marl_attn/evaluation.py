@@ -12,7 +12,11 @@ Policies (each over ``episodes`` episodes, no learning):
 - ``fixed_attention``: the trained LDEs consulted in a fixed a-priori set every decision
   (``phases.fixed_consultations``), acting on the product of their beliefs;
 - ``random_attention``: random consultations with the ACL's own average count, acting on
-  the product of their beliefs.
+  the product of their beliefs;
+- ``all_ldes``: all seven LDEs consulted every decision, acting on the product of their
+  beliefs (the hindsight teacher of the ACL, and its ceiling with product fusion).
+
+The advisor's phase-1 perturbations (``phases.advisor_noise``) are off during evaluation.
 """
 
 from __future__ import annotations
@@ -25,13 +29,14 @@ EVAL_PHASE_TAG = 9  # episode seeds of evaluation differ from every training see
 
 
 def _episodes(env, agents, seeds, phase, fusion=None) -> dict:
-    saved = env.fusion
+    saved = env.fusion, env.advisor_noise
     if fusion is not None:
         env.fusion = fusion
+    env.advisor_noise = 0.0
     try:
         stats = [run_episode(env, agents, s, learn=False, phase=phase) for s in seeds]
     finally:
-        env.fusion = saved
+        env.fusion, env.advisor_noise = saved
     return summarise(stats)
 
 
@@ -47,7 +52,7 @@ def evaluate(env, agents: dict, seed: int, episodes: int, policies=None) -> dict
         acl.greedy = True
     wanted = policies or (
         "acl", "full_observer", "fusion", "advisor", "random", "fixed_attention",
-        "random_attention",
+        "random_attention", "all_ldes",
     )  # fmt: skip
     out: dict = {}
     try:
@@ -74,6 +79,9 @@ def evaluate(env, agents: dict, seed: int, episodes: int, policies=None) -> dict
             count = out["acl"]["consultations_per_motor_step"]
             rnd = RandomConsultations(count, seed)
             out["random_attention"] = _episodes(env, {**ldes, "acl": rnd}, seeds, 3)
+        if "all_ldes" in wanted:
+            every = FixedConsultations(LDES)
+            out["all_ldes"] = _episodes(env, {**ldes, "acl": every}, seeds, 3)
         if "acl" not in wanted:
             out.pop("acl", None)
     finally:

@@ -69,6 +69,22 @@ def _progress():
     return prog, update
 
 
+def _gif(runner, run_dir: Path, seed: int, quick: bool) -> str:
+    """The trained ACL driving (greedy), as ``acl_drive.gif``; returns the file name."""
+    from marl_attn.movie import drive_gif
+    from marl_attn.road_env import RoadParallelEnv
+    from marl_attn.training import episode_seed
+
+    env = RoadParallelEnv(runner.scenario, phase=3, render_mode="rgb_array", seed=seed)
+    try:
+        steps = 40 if quick else 300
+        seed_k = episode_seed(seed, 9, 0)
+        path = drive_gif(env, runner.agents, run_dir / "acl_drive.gif", seed_k, steps)
+    finally:
+        env.close()
+    return path.name
+
+
 def default_run_dir(scenario_name: str) -> Path:
     return Path("runs") / f"{scenario_name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
@@ -114,6 +130,7 @@ def train(
         "departures": departures(runner.scenario),
         "run_dir": str(run_dir),
     }
+    meta["gif"] = _gif(runner, run_dir, seed, quick)
     summary = write_report(run_dir, read_metrics(run_dir), evaluation, meta)
     (run_dir / "DONE").write_text(json.dumps({"summary": "summary.json"}))
     runner.env.close()

@@ -40,6 +40,7 @@ POLICY_NAMES = {
     "random": "random driver",
     "fixed_attention": "fixed consultations",
     "random_attention": "random consultations, ACL's count",
+    "all_ldes": "all seven LDEs, product of beliefs",
 }
 
 
@@ -169,6 +170,8 @@ def write_report(run_dir, metrics: list[dict], evaluation: dict, meta: dict) -> 
         "fig4": str(fig4(metrics, evaluation, run_dir / "fig4_reward.png").name),
         "fig5": str(fig5(metrics, run_dir / "fig5_histogram.png").name),
     }
+    if meta.get("gif"):
+        figs["drive_gif"] = meta["gif"]
     acl = evaluation.get("acl", {})
     summary = {
         **{k: v for k, v in evaluation.items()},
@@ -222,6 +225,15 @@ def _markdown(summary: dict, acl: dict) -> str:
         "",
         f"![Fig. 5]({summary['figures']['fig5']})",
         "",
+        *(
+            [
+                "The trained ACL driving (greedy; consulted regions in yellow): "
+                f"![drive]({meta['gif']})",
+                "",
+            ]
+            if meta.get("gif")
+            else []
+        ),
         "## Attention by situation (greedy ACL)",
         "",
         "Consultations of each LDE per decision, the gist included.",

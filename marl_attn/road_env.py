@@ -49,7 +49,9 @@ the current decision, zeros otherwise (paper eq. 6).
 ## Phases
 1. The advisor drives (a scripted expert on ground truth by default; any callable
    `advisor(truth, sensing) -> 0..4`, given the world by `advisor.attach(world)` if it has
-   that method, and `advisor.reset()` at every reset). Every step is a motor step.
+   that method, and `advisor.reset()` at every reset). Every step is a motor step. With
+   `phases.advisor_noise` = p, a random motor action runs instead with probability p
+   (`chosen_by: noise`); infos' `advisor_action` always holds the advisor's choice.
 2. No advisor: the fusion rule picks the motor action from the live agents' decisions: the
    agent of maximum expertness runs its preferred action (`fusion="max_expertness"`), or the
    product of all beliefs (`"product"`), or one agent alone (an agent id, e.g.
@@ -168,6 +170,9 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self._world = None
         self._renderer = None
         self._lde_beliefs = None
+        self._advice = None
+        self.advisor_noise = self.scenario.phases.advisor_noise
+        self._noise_rng = np.random.default_rng(self._seed)
         self.last_info: dict = {}
 
     # -- spaces ------------------------------------------------------------------------
@@ -208,6 +213,9 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             self.phase = _check_phase(options["phase"])
             self.possible_agents = list(PHASE_AGENTS[self.phase])
         sensing = self.world.reset(seed)
+        if seed is not None:
+            self._noise_rng = np.random.default_rng([seed, 1])
+        self._advice = None
         if hasattr(self.advisor, "reset"):
             self.advisor.reset()
         self.ends.reset()
@@ -231,9 +239,15 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
 
     def _step_motor(self, decisions):
         w = self.world
+        self._advice = None
         if self.phase == 1:
-            motor = fz.advise(self.advisor, w.truth, w.sensing)
+            motor = self._advice = fz.advise(self.advisor, w.truth, w.sensing)
             chosen_by = "advisor"
+            if self.advisor_noise > 0 and self._noise_rng.random() < self.advisor_noise:
+                # A perturbation: the robot leaves the advisor's path and the advisor's
+                # labels show how to come back (the learners see infos' advisor_action).
+                motor = int(self._noise_rng.integers(fz.N_MOTOR))
+                chosen_by = "noise" if motor != self._advice else "advisor"
         elif self.fusion == "max_expertness":
             motor, chosen_by = fz.max_expertness(decisions)
         elif self.fusion == "product":
@@ -322,6 +336,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             "perceptual_cost": cost,
             "situation": self.task.situation(w.truth),
             "lde_beliefs": self._lde_beliefs,
+            "advisor_action": self._advice if motor_step else None,
             "truth": _truth_dict(w.truth),
         }
         self.last_info = info

@@ -45,8 +45,9 @@ def plot_run(run_dir) -> Path:
     if not path.exists():
         raise FileNotFoundError(f"{run_dir} has no summary.json: run marl-attn evaluate first")
     summary = json.loads(path.read_text())
-    keys = ("acl", "full_observer", "fusion", "advisor", "random", "fixed_attention",
-            "random_attention")  # fmt: skip
+    from marl_attn.report import POLICY_NAMES
+
+    keys = tuple(POLICY_NAMES)
     evaluation = {k: summary[k] for k in keys if k in summary}
     write_report(run_dir, read_metrics(run_dir), evaluation, summary.get("run", {}))
     return run_dir / "report.md"

@@ -430,6 +430,13 @@ class Phases(_Model):
     """The three-phase curriculum (paper section III) and the evaluation after it."""
 
     phase1_episodes: int = Field(8, ge=0, description="episodes in which the advisor drives")
+    advisor_noise: float = Field(
+        0.2,
+        ge=0.0,
+        le=1.0,
+        description="phase 1: probability that a random motor action runs instead of the "
+        "advisor's, so that the learners see how the advisor recovers",
+    )
     phase2_fusion: Literal["max_expertness", "product"] = Field(
         "max_expertness", description="the fusion rule of phase 2 (the paper's: max)"
     )

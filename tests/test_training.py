@@ -30,6 +30,7 @@ def quick_run(tmp_path_factory):
 def test_quick_main_job_writes_report_summary_and_figures(quick_run):
     out, summary = quick_run
     for name in ("report.md", "summary.json", "fig4_reward.png", "fig5_histogram.png",
+                 "acl_drive.gif",
                  "metrics.jsonl", "scenario.json", "checkpoint/state.json",
                  "checkpoint/acl.npz", "checkpoint/lde_ir.npz"):  # fmt: skip
         assert (out / name).exists(), f"{name} missing in {sorted(os.listdir(out))}"
@@ -46,6 +47,9 @@ def test_quick_main_job_writes_report_summary_and_figures(quick_run):
     assert on_disk["advisor"]["collisions_per_episode"] == 0
     report = (out / "report.md").read_text()
     assert "Fig. 4" in report and "Departures from the paper" in report
+    from marl_attn.movie import frame_count
+
+    assert frame_count(out / "acl_drive.gif") >= 5, "the GIF shows the ACL driving"
     assert summary["acl"] == on_disk["acl"]
 
 

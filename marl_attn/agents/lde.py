@@ -5,7 +5,9 @@ motor steps only (``info["motor_step"]``): the executed motor action ``info["mot
 with the motor reward. When the advisor chose it (phase 1, or a correction) it counts as a
 demonstration (u = 1) at the rate ``demo_eta``; otherwise the TD-derived update weight is
 used at the much smaller ``rl_eta``, because unanchored learning after the demonstration was
-seen to erode what it taught (reference/learner.md, round 2).
+seen to erode what it taught (reference/learner.md, round 2). When a perturbation overrode
+the advisor (``info["advisor_action"]`` differs from the executed action), the advisor's
+choice is imitated as well: that is how the learners see the way back to the lane.
 """
 
 from __future__ import annotations
@@ -58,10 +60,15 @@ class LDEAgent:
             return
         if info.get("phase") == 3 and not self.learn_in_phase3:
             return
+        executed = int(info["motor_action"])
+        label = info.get("advisor_action")
         demonstrated = info.get("chosen_by") == "advisor"
+        if label is not None and not demonstrated:
+            # The advisor was overridden (a perturbation): its choice is still the lesson.
+            self.learner.imitate(observation, int(label), eta=self.demo_eta)
         self.learner.update(
             observation,
-            int(info["motor_action"]),
+            executed,
             float(reward),
             next_observation,
             bool(terminated),
