@@ -31,6 +31,7 @@ class EpisodeStats:
     laps: float = 0.0
     collisions: int = 0
     off_road_steps: int = 0
+    interventions: int = 0  # motor steps the corrector took over
     end: str = ""
     histogram: list[int] = field(default_factory=lambda: [0] * HIST_BINS)
     #: situation -> LDE -> consultations (every consultation, the gist included)
@@ -100,6 +101,7 @@ def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None) ->
             stats.collisions += bool(truth["collision"])
             stats.off_road_steps += truth["footprint_on_road"] < 1.0
             stats.laps = truth["laps"]
+            stats.interventions += bool(info.get("corrected"))
             if env.phase == 3:
                 k = min(info["consultations"], HIST_BINS - 1)
                 stats.histogram[k] += 1
@@ -138,6 +140,7 @@ def summarise(episodes: list[EpisodeStats]) -> dict:
         "laps_per_episode": float(np.mean([e.laps for e in episodes])),
         "collisions_per_episode": float(np.mean([e.collisions for e in episodes])),
         "off_road_steps_per_episode": float(np.mean([e.off_road_steps for e in episodes])),
+        "interventions_per_episode": float(np.mean([e.interventions for e in episodes])),
         "histogram": hist.astype(int).tolist(),
         "attention": merge_tables([e.attention for e in episodes]),
         "first_look": merge_tables([e.first_look for e in episodes]),

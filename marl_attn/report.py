@@ -67,8 +67,12 @@ def _figure(width: float, height: float):
 
 def fig4(metrics: list[dict], evaluation: dict, path: Path) -> Path:
     """Reward per motor step during learning (see the module docstring)."""
-    fig = _figure(8, 4.5)
-    ax = fig.add_subplot(111)
+    interventions = np.array([m.get("interventions", 0) for m in metrics])
+    fig = _figure(8, 6 if interventions.any() else 4.5)
+    if interventions.any():
+        ax, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    else:
+        ax, ax2 = fig.add_subplot(111), None
     x = np.arange(len(metrics))
     phase = np.array([m["phase"] for m in metrics])
     motor = np.array([m["motor_reward_per_step"] for m in metrics])
@@ -88,9 +92,15 @@ def fig4(metrics: list[dict], evaluation: dict, path: Path) -> Path:
         )
         ax.axhline(fo["adjusted_total_per_step"], color="#d62728", ls="-.",
                    label="full observer: adjusted total (footnote 9)")  # fmt: skip
-    ax.set_xlabel("episode of training")
     ax.set_ylabel("reward per motor step")
     ax.set_title("Fig. 4: average reward during learning")
+    if ax2 is not None:
+        ax2.bar(x, interventions, color="#9467bd")
+        ax2.set_ylabel("corrections")
+        ax2.grid(alpha=0.3)
+        ax2.set_xlabel("episode of training")
+    else:
+        ax.set_xlabel("episode of training")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -64,6 +64,15 @@ the current decision, zeros otherwise (paper eq. 6).
    next decision begins. Consulting an LDE twice in a decision is masked; after all seven
    only motor actions remain.
 
+## Corrections (phases 2 and 3)
+`corrector=` attaches an advisor that may step in (paper Fig. 1: "his actions get directly
+through when present"): at each motor decision, with probability
+`env.correction_probability`, it is called as `corrector(truth, sensing, proposed_action)` and
+returns a motor action 0..4 or None. An offered action runs in place of the fused one
+(phase 2) or the ACL's motor choice (phase 3; the consultations made still cost what they
+cost); infos say `chosen_by: advisor` and `corrected: True`, and every agent learns from the
+executed action.
+
 ## Rewards
 Motor reward (all live agents, on motor steps): at most 0, by priority collision, off road,
 bad view, speed (see `marl_attn.task`). The ACL's reward on a consultation step is that
@@ -136,11 +145,13 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         fusion: str = "max_expertness",
         seed: int | None = None,
         overrides: dict | None = None,
+        corrector=None,
         **dotted,
     ):
         EzPickle.__init__(
-            self, scenario, phase, render_mode, advisor, fusion, seed, overrides, **dotted
-        )
+            self, scenario, phase, render_mode, advisor, fusion, seed, overrides, corrector,
+            **dotted,
+        )  # fmt: skip
         ov = dict(overrides or {})
         ov.update({k.replace("__", "."): v for k, v in dotted.items()})
         self.scenario = load_scenario(scenario, **ov)
@@ -166,6 +177,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self._obs_spaces = {a: _observation_space(a, fo_ir) for a in AGENTS}
         self._act_spaces = {a: action_space(a) for a in AGENTS}
         self._advisor = advisor
+        self.corrector = corrector
+        self.correction_probability = 1.0  # the chance that the corrector is asked, a step
         self._seed = self.scenario.seed if seed is None else seed
         self._world = None
         self._renderer = None
@@ -195,8 +208,9 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             from marl_attn.world.world import World
 
             self._world = World(self.scenario, seed=self._seed, gui=self.render_mode == "human")
-            if hasattr(self._advisor, "attach"):
-                self._advisor.attach(self._world)  # e.g. the keyboard advisor needs the GUI
+            for helper in (self._advisor, self.corrector):
+                if hasattr(helper, "attach"):
+                    helper.attach(self._world)  # e.g. the keyboard advisor needs the GUI
         return self._world
 
     @property
@@ -216,8 +230,9 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if seed is not None:
             self._noise_rng = np.random.default_rng([seed, 1])
         self._advice = None
-        if hasattr(self.advisor, "reset"):
-            self.advisor.reset()
+        for helper in (self.advisor, self.corrector):
+            if hasattr(helper, "reset"):
+                helper.reset()
         self.ends.reset()
         self.consultations.new_decision()
         self.agents = list(PHASE_AGENTS[self.phase])
@@ -274,7 +289,30 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         rewards["acl"] = cost
         return self._finish(sensing, rewards, False, False, info)
 
+    def _correct(self, motor: int, chosen_by: str) -> tuple[int, str, bool]:
+        """Phases 2 and 3: the corrector may offer an action in place of ``motor``."""
+        if self.phase == 1:
+            return motor, chosen_by, False
+        self._advice = None
+        if self.corrector is None:
+            return motor, chosen_by, False
+        p = self.correction_probability
+        if p <= 0.0 or (p < 1.0 and self._noise_rng.random() >= p):
+            return motor, chosen_by, False
+        w = self.world
+        offer = self.corrector(w.truth, w.sensing, motor)
+        if offer is None:
+            return motor, chosen_by, False
+        name = getattr(self.corrector, "name", type(self.corrector).__name__)
+        if isinstance(offer, bool) or not isinstance(offer, int | np.integer):
+            raise ValueError(f"corrector {name} offered {offer!r}, not a motor action 0..4")
+        if not 0 <= int(offer) < fz.N_MOTOR:
+            raise ValueError(f"corrector {name} offered {offer!r}, not a motor action 0..4")
+        self._advice = int(offer)
+        return int(offer), "advisor", True
+
     def _move(self, motor: int, chosen_by: str, acl: bool):
+        motor, chosen_by, corrected = self._correct(motor, chosen_by)
         w = self.world
         sensing = w.step(motor)
         r = self.task.motor_reward(w.truth, sensing.regions)
@@ -283,6 +321,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             motor_step=True, motor_action=motor, chosen_by=chosen_by, reward=r, cost=0.0
         )
         info["end"] = why
+        info["corrected"] = corrected
         if acl:
             self.consultations.new_decision()
         rewards = {agent: r.value for agent in self.agents}

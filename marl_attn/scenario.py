@@ -426,6 +426,26 @@ class Quick(_Model):
     max_motor_steps: int = Field(200, ge=1, description="motor steps an episode at most")
 
 
+class Corrections(_Model):
+    """The advisor's corrections in phases 2 and 3 (paper Fig. 1; see marl_attn.correctors)."""
+
+    phase2: bool = Field(False, description="the scripted corrector may step in in phase 2")
+    phase3: bool = Field(False, description="the scripted corrector may step in in phase 3")
+    start_probability: float = Field(
+        1.0,
+        ge=0.0,
+        le=1.0,
+        description="the chance it is asked at a motor step, falling linearly to 0 over the "
+        "phase's episodes",
+    )
+    min_gap: float = Field(
+        0.02, ge=0.0, description="[m] it steps in when a body gap would fall below this"
+    )
+    max_overhang: float = Field(
+        0.0, ge=0.0, description="[m] or when the body would reach this far past the road's edge"
+    )
+
+
 class Phases(_Model):
     """The three-phase curriculum (paper section III) and the evaluation after it."""
 
@@ -458,6 +478,7 @@ class Phases(_Model):
         min_length=1,
         description="the fixed attention baseline's consultations every decision",
     )
+    corrections: Corrections = Field(default_factory=Corrections)
     quick: Quick = Field(default_factory=Quick)
 
     @model_validator(mode="after")

@@ -101,6 +101,7 @@ class Runner:
         if k >= limit or (phase == 2 and self._phase2_converged()):
             self._end_phase()
             return
+        self._schedule_corrections(phase, k, limit)
         stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
                             learn=True, phase=phase)  # fmt: skip
         self._record(stats, k)
@@ -114,6 +115,21 @@ class Runner:
             self.progress(phase, k + 1, limit, stats)
         if (k + 1) % sch.checkpoint_every == 0:
             self.checkpoint()
+
+    def _schedule_corrections(self, phase: int, episode: int, limit: int) -> None:
+        """The scripted corrector in the phases that ask for it, less and less often."""
+        cfg = self.scenario.phases.corrections
+        on = (phase == 2 and cfg.phase2) or (phase == 3 and cfg.phase3)
+        if not on:
+            self.env.corrector = None
+            return
+        from marl_attn.correctors import ScriptedCorrector
+
+        if not isinstance(self.env.corrector, ScriptedCorrector):
+            self.env.corrector = ScriptedCorrector.for_world(
+                self.env.world, min_gap=cfg.min_gap, max_overhang=cfg.max_overhang
+            )
+        self.env.correction_probability = cfg.start_probability * (1 - episode / max(1, limit))
 
     def _phase2_converged(self) -> bool:
         st = self.state
