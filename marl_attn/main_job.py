@@ -98,14 +98,18 @@ def train(
     agents: dict | None = None,
     progress: bool = True,
     command: str = "",
+    overrides: dict | None = None,
 ) -> dict:
-    """Train, evaluate and report; returns the summary (also in ``out/summary.json``)."""
+    """Train, evaluate and report; returns the summary (also in ``out/summary.json``).
+
+    ``overrides``: dotted scenario fields (``{"learner.acl.penalty": 30}``), checked like the
+    file."""
     from marl_attn.evaluation import evaluate
     from marl_attn.report import write_report
     from marl_attn.scenario import load_scenario
     from marl_attn.training import Runner, read_metrics
 
-    sc = load_scenario(scenario)
+    sc = load_scenario(scenario, **(overrides or {}))
     run_dir = Path(out) if out is not None else default_run_dir(sc.name)
     prog, update = _progress() if progress else (None, None)
     runner = Runner(sc, run_dir, seed=seed, agents=agents, quick=quick, progress=update)
