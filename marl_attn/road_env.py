@@ -88,8 +88,9 @@ Every agent's info (one shared dict a step): `phase`, `motor_step`, `motor_actio
 this step, else None), `chosen_by` (`advisor`, the winning agent, `product`, or `acl`),
 `consultations` (in the current decision; at a motor step, the decision just ended),
 `consulted`, `motor_reward`, `reward_reason`, `perceptual_cost`, `situation`, `truth`, and
-in phase 3 `lde_beliefs` (7 x 5: every LDE's normalised belief this step, consulted or not;
-for analysis and for hindsight training targets: a policy that reads it to decide cheats).
+`lde_beliefs` (7 x 5: every LDE's normalised belief this step, consulted or not; for
+analysis and for training signals such as the ACL's hindsight targets or the LDEs' joint
+training: a policy that reads it to decide cheats).
 
 ## Arguments
 `parallel_env(scenario="paper", phase=1, render_mode=None, advisor=None,
@@ -247,8 +248,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if not self.agents:
             raise RuntimeError("step() after the episode ended: call reset() first")
         decisions = self._check_actions(actions)
+        self._lde_beliefs = np.stack([decisions[a][0] for a in LDES]).astype(np.float32)
         if self.phase == 3:
-            self._lde_beliefs = np.stack([decisions[a][0] for a in LDES]).astype(np.float32)
             return self._step_acl(int(actions["acl"]), decisions)
         return self._step_motor(decisions)
 

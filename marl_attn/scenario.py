@@ -376,6 +376,12 @@ class LearnerHyper(_Model):
     demo_eta: float | None = Field(None, gt=0, description="rate of demonstrated actions")
     rl_eta: float | None = Field(None, gt=0, description="rate of TD-weighted actions")
     learn_in_phase3: bool | None = Field(None, description="LDEs keep learning in phase 3")
+    ensemble_boost: float | None = Field(
+        None, ge=0, description="product-aware imitation weight (0: plain imitation)"
+    )
+    ensemble_contrast: float | None = Field(
+        None, ge=0, description="how strongly actions the product wrongly preferred shrink"
+    )
 
     def given(self) -> dict:
         """The fields that are set."""

@@ -191,7 +191,9 @@ def test_every_hyperparameter_is_settable_from_the_scenario():
     from marl_attn.agents.learner import LearnerParams
     from marl_attn.scenario import ACLHyper, LearnerHyper
 
-    lde_params = set(LearnerParams.names()) | {"demo_eta", "rl_eta", "learn_in_phase3"}
+    lde_params = set(LearnerParams.names()) | {
+        "demo_eta", "rl_eta", "learn_in_phase3", "ensemble_boost", "ensemble_contrast"
+    }  # fmt: skip
     assert set(LearnerHyper.model_fields) == lde_params
     acl_params = set(inspect.signature(ACLAgent).parameters) - {"costs", "seed"}
     assert set(ACLHyper.model_fields) == acl_params

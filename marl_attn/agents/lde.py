@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from marl_attn.agents.learner import BayesianPartitionLearner
+from marl_attn.fusion import product_of_beliefs
 
 N_MOTOR = 5
 
@@ -37,16 +38,27 @@ class LDEAgent:
         demo_eta: float = 0.5,
         rl_eta: float = 0.02,
         learn_in_phase3: bool = True,
+        ensemble_boost: float = 1.0,
+        ensemble_contrast: float = 1.0,
+        is_full_observer: bool = False,
         **hyperparameters,
     ):
         self.learner = BayesianPartitionLearner(dim, N_MOTOR, seed=seed, **hyperparameters)
         self.demo_eta, self.rl_eta = demo_eta, rl_eta
         self.learn_in_phase3 = learn_in_phase3
+        if not (0.0 <= ensemble_boost <= 1.0 and 0.0 <= ensemble_contrast <= 1.0):
+            raise ValueError(
+                f"ensemble_boost and ensemble_contrast must lie in [0, 1], got "
+                f"{ensemble_boost} and {ensemble_contrast}"
+            )
+        self.ensemble_boost, self.ensemble_contrast = ensemble_boost, ensemble_contrast
+        self.is_full_observer = is_full_observer
 
     @classmethod
     def for_agent(cls, agent: str, dim: int, seed: int | None = 0, **overrides) -> LDEAgent:
         kind = {"lde_ir": "ir", "full_observer": "full_observer"}.get(agent, "vision")
-        return cls(dim, seed=seed, **{**DEFAULTS[kind], **overrides})
+        overrides = {**DEFAULTS[kind], **overrides, "is_full_observer": kind == "full_observer"}
+        return cls(dim, seed=seed, **overrides)
 
     def act(self, observation, info=None) -> dict:
         lr = self.learner
@@ -63,7 +75,17 @@ class LDEAgent:
         executed = int(info["motor_action"])
         label = info.get("advisor_action")
         demonstrated = info.get("chosen_by") == "advisor"
-        if label is not None and not demonstrated:
+        boost = self._boost(info, label)
+        if boost is not None:
+            # Ensemble-aware imitation (see the class docstring): the lesson weighs in
+            # proportion to how wrong the product of all LDEs' beliefs was.
+            u, against = boost
+            self.learner.imitate(observation, int(label), eta=self.demo_eta, u=u,
+                                 against=against)  # fmt: skip
+            if demonstrated:
+                self._count_visit(observation, float(reward), next_observation, terminated)
+                return
+        elif label is not None and not demonstrated:
             # The advisor was overridden (a perturbation): its choice is still the lesson.
             self.learner.imitate(observation, int(label), eta=self.demo_eta)
         self.learner.update(
@@ -75,6 +97,30 @@ class LDEAgent:
             demonstrated=demonstrated,
             eta=self.demo_eta if demonstrated else self.rl_eta,
         )
+
+    def _boost(self, info, label):
+        """(u, against) of an ensemble-aware imitation, or None (plain imitation)."""
+        if self.ensemble_boost <= 0.0 or label is None or self.is_full_observer:
+            return None
+        beliefs = info.get("lde_beliefs")
+        if beliefs is None:
+            return None
+        fused = product_of_beliefs(beliefs)
+        b = self.ensemble_boost
+        label = int(label)
+        u = (1.0 - b) + b * (1.0 - fused[label])
+        against = b * fused * self.ensemble_contrast
+        against[label] = 0.0
+        return u, against
+
+    def _count_visit(self, observation, reward, next_observation, terminated) -> None:
+        """The critic and the reward sums (expertness) learn from a demonstrated step whose
+        association was already done by :meth:`_boost`'s imitation."""
+        lr = self.learner
+        h = lr.responsibilities(observation)
+        h_next = None if terminated else lr.responsibilities(next_observation)
+        lr.critic.td(h, reward, h_next)
+        lr.rsum[: len(h)] += h * reward
 
     def save(self, path):
         return self.learner.save(path)

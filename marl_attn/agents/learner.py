@@ -254,13 +254,27 @@ class BayesianPartitionLearner:
                 others[a] = False
                 self.W[:n, others] += spread
 
-    def imitate(self, x, a: int, eta: float | None = None) -> None:
-        """A demonstrated action counts as full positive evidence (u = 1) at x."""
+    def imitate(self, x, a: int, eta: float | None = None, u: float = 1.0, against=None) -> None:
+        """A demonstrated action counts as positive evidence (u = 1 by default) at x.
+
+        ``against`` (optional, one weight in [0, 1] per action): evidence for those actions
+        at x shrinks by the factor 1 - eta * against[b] * h (floored at ``eps_w``), with no
+        spread to the others: a demonstration that says "not b here" (e.g. b was what a
+        fused decision wrongly preferred; see :class:`marl_attn.agents.lde.LDEAgent`).
+        """
         x = self._x(x)
         self._check_action(a)
         h = self._absorb(x, a)
-        self._associate(h, a, 1.0, eta)
+        self._associate(h, a, float(u), eta)
+        if against is not None:
+            self._shrink(h, np.asarray(against, dtype=float), eta)
         self._after_update()
+
+    def _shrink(self, h: np.ndarray, against: np.ndarray, eta: float | None = None) -> None:
+        n = len(h)
+        eta = self.eta if eta is None else eta
+        g = np.clip(eta * h[:, None] * against[None, :], 0.0, 1.0)
+        self.W[:n] = np.maximum(self.W[:n] * (1.0 - g), self.p.eps_w)
 
     def update(
         self,
