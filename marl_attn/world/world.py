@@ -204,7 +204,10 @@ class World:
         x, y, yaw = self.pose.x, self.pose.y, self.pose.yaw
         tr = self.track
         prev = self._proj
-        proj = tr.project(x, y, hint=prev.index)
+        # Start the local search where the robot should be now: fewer samples to walk.
+        v = epuck.WHEEL_RADIUS * (self.wheels[0] + self.wheels[1]) / 2.0
+        ahead = int(v * self.dt * math.cos(prev.heading - yaw) / tr.step) if self.steps else 0
+        proj = tr.project(x, y, hint=prev.index + ahead)
         ds = (proj.arc_length - prev.arc_length + tr.length / 2) % tr.length - tr.length / 2
         self._progress += ds
         self._proj = proj
