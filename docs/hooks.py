@@ -1,0 +1,129 @@
+"""MkDocs hooks: pages that are generated from the code at build time, so they never drift.
+
+A page asks for generated text with an HTML comment on a line of its own:
+
+- ``<!-- marl-attn: scenario-reference -->``: every scenario field, one table per section
+  (:func:`marl_attn.docs_schema.markdown`, from the pydantic models);
+- ``<!-- marl-attn: cli-reference -->``: every ``marl-attn`` subcommand's ``--help``
+  (from :func:`marl_attn.cli._parser`);
+- ``<!-- marl-attn: readme "SECTION" -->``: the body of README.md's ``## SECTION``;
+- ``<!-- marl-attn: readme-paragraph "SECTION" "START" -->``: the paragraph of that section
+  that starts with START;
+- ``<!-- marl-attn: file PATH -->``: a repository file as a code block.
+
+A marker that cannot be filled (a README section renamed, a file moved) fails the build.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shlex
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+from mkdocs.exceptions import PluginError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+MARKER = re.compile(r"^<!--\s*marl-attn:\s*(?P<body>.+?)\s*-->[ \t]*$", re.M)
+HELP_COLUMNS = "92"
+
+
+def on_page_markdown(markdown: str, page, config, files, **kwargs) -> str:
+    def fill(m: re.Match) -> str:
+        try:
+            what, *args = shlex.split(m.group("body"))
+            return render(what, args)
+        except (KeyError, ValueError, OSError) as err:
+            raise PluginError(f"{page.file.src_path}: {m.group(0)}: {err}") from err
+
+    return MARKER.sub(fill, markdown)
+
+
+def render(what: str, args: list[str]) -> str:
+    if str(ROOT) not in sys.path:  # MkDocs restores sys.path after loading this file
+        sys.path.insert(0, str(ROOT))
+    if what == "scenario-reference":
+        from marl_attn.docs_schema import markdown
+
+        return markdown(heading_level=2)
+    if what == "cli-reference":
+        return cli_reference()
+    if what == "readme":
+        (section,) = args
+        return readme_section(section)
+    if what == "readme-paragraph":
+        section, start = args
+        paras = re.split(r"\n\s*\n", readme_section(section))
+        hits = [p for p in paras if p.lstrip().startswith(start)]
+        if not hits:
+            raise KeyError(f"README section {section!r} has no paragraph starting {start!r}")
+        return hits[0].strip()
+    if what == "file":
+        (path,) = args
+        text = (ROOT / path).read_text(encoding="utf-8")
+        lang = {".yaml": "yaml", ".yml": "yaml", ".py": "python", ".json": "json"}.get(
+            Path(path).suffix, "text"
+        )
+        return f'```{lang} title="{path}"\n{text.rstrip()}\n```'
+    raise KeyError(f"unknown marker {what!r}")
+
+
+def readme_section(title: str) -> str:
+    """The text under README.md's ``## title``, up to the next heading of that level."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    m = re.search(rf"^## {re.escape(title)}[ \t]*\n(?P<body>.*?)(?=^## |\Z)", text, re.M | re.S)
+    if m is None:
+        found = re.findall(r"^## (.+)$", text, re.M)
+        raise KeyError(f"README.md has no section {title!r} (it has {found})")
+    return m.group("body").strip()
+
+
+@contextmanager
+def _help_env():
+    """A fixed help width and no colours, whatever the terminal of the build."""
+    saved = {k: os.environ.get(k) for k in ("COLUMNS", "NO_COLOR")}
+    os.environ["COLUMNS"], os.environ["NO_COLOR"] = HELP_COLUMNS, "1"
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def cli_reference() -> str:
+    """A table of the subcommands, then each one's ``--help``."""
+    from marl_attn.cli import _parser
+
+    with _help_env():
+        ap = _parser()
+        sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+        helps = {c.dest: c.help or "" for c in sub._choices_actions}
+        lines = [
+            "| command | what it does |",
+            "| --- | --- |",
+            *(f"| [`marl-attn {n}`](#cli-{n}) | {helps.get(n, '')} |" for n in sub.choices),
+            "",
+            "## `marl-attn` {#cli-main}",
+            "",
+            "```text",
+            ap.format_help().rstrip(),
+            "```",
+            "",
+        ]
+        for name, parser in sub.choices.items():
+            lines += [
+                f"## `marl-attn {name}` {{#cli-{name}}}",
+                "",
+                "```text",
+                parser.format_help().rstrip(),
+                "```",
+                "",
+            ]
+    return "\n".join(lines)

@@ -1,0 +1,531 @@
+"""The scenario reference page, generated from the pydantic models of :mod:`marl_attn.scenario`
+(the models ``scenarios/schema.json`` is generated from).
+
+:func:`sections` walks the models: one :class:`Section` per model (the top level, ``track``,
+``track.markers``, ``obstacles[]`` ...), one :class:`FieldDoc` per field with its type, unit
+(the ``[m]`` that starts a description), range (the ``ge`` / ``gt`` / ``le`` / ``lt`` and
+length constraints), default and an example value. An example is, in this order: a value a
+bundled scenario sets (and differs from the default), the agent's own default for a learner
+hyperparameter left null, a hand-picked value of :data:`EXAMPLES`, the other choice of a
+boolean or a literal, or a number near the default inside the range. ``tests/test_docs.py``
+loads every example into the scenario it names (``example_source``) with ``load_scenario``,
+so none of them is invalid.
+
+:func:`markdown` is the page; the docs build calls it (``docs/hooks.py``), so the page never
+drifts from the models. ``python -m marl_attn.docs_schema`` prints it.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Literal, Union, get_args, get_origin
+
+import annotated_types as at
+from pydantic import BaseModel
+from pydantic_core import PydanticUndefined
+
+from marl_attn.scenario import Scenario
+
+#: Hand-picked examples where the generic rule would give a value that does not fit a road
+#: (a 1 m offset leaves the road) or says little.
+EXAMPLES: dict[str, Any] = {
+    "robot.start.heading": 0.1,
+    "robot.start.arc_length": 2.0,
+    "robot.start.lane": 1,
+    "obstacles[].offset": 0.01,
+    "obstacles[].arc_length": 3.0,
+    "obstacles[].lane": 1,
+    "obstacles[].speed": 0.03,
+    "obstacles[].box_half_size": 0.06,
+    "track.lane_width": 0.12,
+    "track.resolution": 0.002,
+    "track.margin": 0.5,
+    "camera.mount": [0.037, 0.0, 0.03],
+    "robot.motor_actions.fast": [6.0, 6.0],
+    "robot.motor_actions.left": [3.0, 5.5],
+    "robot.motor_actions.right": [5.5, 3.0],
+    "robot.motor_actions.medium": [4.0, 4.0],
+    "robot.motor_actions.slow": [2.0, 2.0],
+    "camera.near_far_row": 12,
+    "camera.width": 80,
+    "camera.height": 60,
+    "physics.time_step": 0.002,
+    "physics.control_period": 0.1,
+    "perception.latency": 0.05,
+    "reward.max_speed": 0.1,
+    "reward.bad_view_min_road": 0.4,
+    "episode.laps": 1.0,
+    "episode.max_motor_steps": 3000,
+    "seed": 7,
+    "phases.fixed_consultations": ["lde_mn", "lde_ir"],
+}
+
+#: Learner sections and how their null fields are filled in (marl_attn.agents).
+LEARNER_KINDS = {
+    "learner.vision": "vision",
+    "learner.ir": "ir",
+    "learner.full_observer": "full_observer",
+}
+
+
+@dataclass
+class FieldDoc:
+    """One field of a scenario file."""
+
+    path: str  # dotted, list items as ``[]``: ``obstacles[].speed``
+    name: str
+    type: str
+    unit: str
+    range: str
+    default: Any  # the value, ``REQUIRED`` or a Section for a sub-model
+    description: str
+    example: Any = None
+    example_source: str = "paper"  # the bundled scenario the example is valid in
+    example_in_file: bool = False  # the example is what that scenario's file says
+    section: str | None = None  # the path of the sub-model's section, if it is one
+    agent_default: Any = None  # for a null learner hyperparameter: what the agent uses
+
+    @property
+    def override_path(self) -> str:
+        """The dotted override path that sets this field (list items: the first one)."""
+        return self.path.replace("[]", "[0]")
+
+
+@dataclass
+class Section:
+    """One model: its path, docstring and fields."""
+
+    path: str
+    title: str
+    doc: str
+    fields: list[FieldDoc] = field(default_factory=list)
+
+    @property
+    def anchor(self) -> str:
+        return anchor(self.path)
+
+
+REQUIRED = object()
+
+
+def anchor(path: str) -> str:
+    """The HTML id of a section's heading (``obstacles[]`` -> ``obstacles``)."""
+    return "sc-" + (path.replace("[]", "").replace(".", "-").replace("_", "-") or "top")
+
+
+# -- walking the models ------------------------------------------------------------------
+def sections(model: type[BaseModel] = Scenario) -> list[Section]:
+    """Every section of a scenario, top level first, then depth first in field order."""
+    raw = _bundled_raw()
+    out: list[Section] = []
+    _walk(model, "", out, raw)
+    return out
+
+
+def fields_by_path(model: type[BaseModel] = Scenario) -> dict[str, FieldDoc]:
+    return {f.path: f for s in sections(model) for f in s.fields}
+
+
+def _walk(model, path: str, out: list[Section], raw: dict) -> None:
+    sec = Section(path, path or "top level", inspect.cleandoc(model.__doc__ or ""))
+    out.append(sec)
+    subs = []
+    for name, info in model.model_fields.items():
+        fpath = f"{path}.{name}" if path else name
+        ann = info.annotation
+        sub = _model_of(ann)
+        unit, desc = _split_unit(info.description or "")
+        if sub is not None and not desc:
+            desc = inspect.cleandoc(sub.__doc__ or "").split("\n\n")[0].replace("\n", " ")
+        fd = FieldDoc(
+            path=fpath,
+            name=name,
+            type=_type(ann),
+            unit=unit,
+            range=_range(info.metadata, ann),
+            default=_default(info),
+            description=desc,
+        )
+        if sub is not None:
+            item = get_origin(ann) is list
+            fd.section = fpath + ("[]" if item else "")
+            subs.append((sub, fd.section))
+        else:
+            fd.agent_default = _agent_default(path, name)
+            fd.example, fd.example_source = _example(fd, info, ann, raw)
+            fd.example_in_file = fd.example_source in raw and _set_in(raw, fd)
+        sec.fields.append(fd)
+    for sub, spath in subs:
+        _walk(sub, spath, out, raw)
+
+
+def _model_of(ann) -> type[BaseModel] | None:
+    """The model of a field that is a section, or a list of sections."""
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return ann
+    if get_origin(ann) is list:
+        (item,) = get_args(ann)
+        if isinstance(item, type) and issubclass(item, BaseModel):
+            return item
+    return None
+
+
+def _split_unit(desc: str) -> tuple[str, str]:
+    desc = desc.strip()
+    if desc.startswith("["):
+        end = desc.find("]")
+        if 0 < end < 16:
+            return desc[1:end], desc[end + 1 :].strip()
+    return "", desc
+
+
+# -- types, ranges, defaults ---------------------------------------------------------------
+_SCALARS = {float: "number", int: "integer", bool: "boolean", str: "string"}
+
+
+def _strip(ann):
+    """(the type under Annotated, the constraints Annotated carries)."""
+    meta: list = []
+    while get_origin(ann) is typing.Annotated:
+        ann, *extra = get_args(ann)
+        for e in extra:
+            meta.extend(getattr(e, "metadata", [e]))
+    return ann, meta
+
+
+def _type(ann) -> str:
+    ann, _ = _strip(ann)
+    origin = get_origin(ann)
+    if origin is Literal:
+        return "one of " + ", ".join(f"`{_yaml(v)}`" for v in get_args(ann))
+    if origin in (Union, types.UnionType):
+        args = get_args(ann)
+        parts = [_type(a) for a in args if a is not type(None)]
+        text = " or ".join(parts)
+        return text + (" or `null`" if type(None) in args else "")
+    if origin is tuple:
+        return "[" + ", ".join(_type(a) for a in get_args(ann)) + "]"
+    if origin is list:
+        (item,) = get_args(ann)
+        sub = _model_of(item)
+        if sub is not None:
+            return "list of sections"
+        return "list of " + _type(item)
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return "section"
+    return _SCALARS.get(ann, getattr(ann, "__name__", str(ann)))
+
+
+def _num(v) -> str:
+    if isinstance(v, float):
+        if v == math.pi:
+            return "π"
+        if v == -math.pi:
+            return "-π"
+        text = f"{v:.6g}"
+        return text
+    return str(v)
+
+
+def _bounds(meta) -> str:
+    lo = hi = ""
+    extra = []
+    for m in meta:
+        if isinstance(m, at.Ge):
+            lo = f"{_num(m.ge)} ≤ "
+        elif isinstance(m, at.Gt):
+            lo = f"{_num(m.gt)} < "
+        elif isinstance(m, at.Le):
+            hi = f" ≤ {_num(m.le)}"
+        elif isinstance(m, at.Lt):
+            hi = f" < {_num(m.lt)}"
+        elif isinstance(m, at.MinLen):
+            n = m.min_length
+            extra.append(f"at least {n} item{'s' if n != 1 else ''}")
+        elif isinstance(m, at.MaxLen):
+            n = m.max_length
+            extra.append(f"at most {n} item{'s' if n != 1 else ''}")
+    text = f"{lo}x{hi}" if (lo or hi) else ""
+    return ", ".join([t for t in (text, *extra) if t])
+
+
+def _range(meta, ann) -> str:
+    own = _bounds(meta)
+    ann, inner = _strip(ann)
+    own = ", ".join(t for t in (own, _bounds(inner)) if t)
+    if get_origin(ann) is tuple:
+        items = {_bounds(_strip(a)[1]) for a in get_args(ann)}
+        items.discard("")
+        if len(items) == 1:
+            own = ", ".join(t for t in (own, "each " + items.pop()) if t)
+    return own
+
+
+def _default(info):
+    if info.default_factory is not None:
+        value = info.default_factory()
+        return value.model_dump(mode="json") if isinstance(value, BaseModel) else value
+    if info.default is PydanticUndefined:
+        return REQUIRED
+    return info.default
+
+
+def _yaml(v) -> str:
+    """A value as it is written in a scenario file."""
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return _num(v)
+    if isinstance(v, str):
+        plain = v and v.strip() == v and not any(c in v for c in ":#{}[],&*!|>'\"%@`")
+        return v if plain and v not in ("null", "true", "false") else repr(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_yaml(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {_yaml(x)}" for k, x in v.items()) + "}"
+    return str(v)
+
+
+# -- examples --------------------------------------------------------------------------------
+def _bundled_raw() -> dict:
+    """{name: the YAML data of a bundled scenario} (the text as written, not validated)."""
+    import yaml
+
+    from marl_attn.scenario import bundled_dir, bundled_scenarios
+
+    out = {}
+    for name in bundled_scenarios():
+        try:
+            out[name] = yaml.safe_load((bundled_dir() / f"{name}.yaml").read_text()) or {}
+        except (OSError, yaml.YAMLError):
+            continue
+    order = ["paper", *sorted(n for n in out if n != "paper")]
+    return {n: out[n] for n in order if n in out}
+
+
+def _lookup(data, path: str):
+    """The value at a dotted path (``[]``: the first list item that has it), or KeyError."""
+    cur = data
+    for part in path.split("."):
+        item = part.endswith("[]")
+        key = part[:-2] if item else part
+        if not isinstance(cur, dict) or key not in cur:
+            raise KeyError(path)
+        cur = cur[key]
+        if item:
+            if not isinstance(cur, list) or not cur:
+                raise KeyError(path)
+            cur = cur[0]
+    return cur
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(a, b)
+    return a == b
+
+
+def _example(fd: FieldDoc, info, ann, raw: dict):
+    default = fd.default
+    for name, data in raw.items():
+        if fd.path == "obstacles[]" or "[]" not in fd.path:
+            try:
+                value = _lookup(data, fd.path)
+            except KeyError:
+                continue
+        else:  # a list item's field: any item of that list that sets it
+            head, tail = fd.path.split("[].", 1)
+            try:
+                items = _lookup(data, head)
+            except KeyError:
+                continue
+            value = next(
+                (
+                    it[tail]
+                    for it in items
+                    if isinstance(it, dict) and tail in it and not _same(it[tail], default)
+                ),
+                None,
+            )
+            if value is None:
+                continue
+        if not _same(value, default):
+            return value, name
+    if fd.path in EXAMPLES:
+        return EXAMPLES[fd.path], "paper"
+    if default is None and fd.agent_default is not None:
+        return fd.agent_default, "paper"
+    base, meta = _strip(ann)
+    meta = list(info.metadata) + meta
+    if isinstance(default, bool):
+        return (not default), "paper"
+    choices = _choices(base)
+    if choices:
+        other = [c for c in choices if c is not None and not _same(c, default)]
+        return (other[0] if other else default), "paper"
+    if isinstance(default, (int, float)) and default is not REQUIRED:
+        return _near(default, meta, isinstance(default, int), fd.unit), "paper"
+    return (None if default is REQUIRED else default), "paper"
+
+
+def _set_in(raw: dict, fd: FieldDoc) -> bool:
+    """Whether the example's scenario file writes this value itself."""
+    data = raw[fd.example_source]
+    if "[]" in fd.path and fd.path != "obstacles[]":
+        head, tail = fd.path.split("[].", 1)
+        try:
+            items = _lookup(data, head)
+        except KeyError:
+            return False
+        return any(isinstance(i, dict) and _same(i.get(tail), fd.example) for i in items)
+    try:
+        return _same(_lookup(data, fd.path), fd.example)
+    except KeyError:
+        return False
+
+
+def _choices(ann) -> list:
+    origin = get_origin(ann)
+    if origin is Literal:
+        return list(get_args(ann))
+    if origin in (Union, types.UnionType):
+        out = []
+        for a in get_args(ann):
+            out += _choices(a)
+        return out
+    return []
+
+
+def _fits(v, meta) -> bool:
+    for m in meta:
+        if (
+            (isinstance(m, at.Ge) and not v >= m.ge)
+            or (isinstance(m, at.Gt) and not v > m.gt)
+            or (isinstance(m, at.Le) and not v <= m.le)
+            or (isinstance(m, at.Lt) and not v < m.lt)
+        ):
+            return False
+    return True
+
+
+def _near(default, meta, integer: bool, unit: str = ""):
+    """A round value near the default that fits the range (the default if none does)."""
+    if default == 0:
+        candidates = [0.01, -0.01] if unit == "m" and not integer else [1, 0.5, 0.1, -1, -0.5]
+    else:
+        candidates = [default * 2, default / 2, default * 1.5, default * 0.75]
+    for c in candidates:
+        c = int(round(c)) if integer else float(f"{c:.3g}")
+        if not _same(c, default) and _fits(c, meta):
+            return c
+    return default
+
+
+def _agent_default(section: str, name: str):
+    """What the agent uses for a learner hyperparameter left null, or None if unknown."""
+    try:
+        if section in LEARNER_KINDS:
+            from dataclasses import fields as dc_fields
+
+            from marl_attn.agents.lde import DEFAULTS, LDEAgent
+            from marl_attn.agents.learner import LearnerParams
+
+            values = {f.name: f.default for f in dc_fields(LearnerParams)}
+            values.update(_init_defaults(LDEAgent))
+            values.update(DEFAULTS.get(LEARNER_KINDS[section], {}))
+            return values.get(name)
+        if section == "learner.acl":
+            from marl_attn.agents.acl import ACLAgent
+
+            return _init_defaults(ACLAgent).get(name)
+    except (ImportError, AttributeError, TypeError):
+        return None
+    return None
+
+
+def _init_defaults(cls) -> dict:
+    sig = inspect.signature(cls.__init__)
+    return {
+        k: p.default
+        for k, p in sig.parameters.items()
+        if p.default is not inspect.Parameter.empty and not isinstance(p.default, tuple)
+    }
+
+
+# -- the page ------------------------------------------------------------------------------
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def _default_cell(fd: FieldDoc) -> str:
+    if fd.section is not None:
+        return f"[section](#{anchor(fd.section)})"
+    if fd.default is REQUIRED:
+        return "**required**"
+    text = f"`{_yaml(fd.default)}`"
+    if fd.default is None and fd.agent_default is not None:
+        text += f" (the agent's: `{_yaml(fd.agent_default)}`)"
+    return text
+
+
+def _example_cell(fd: FieldDoc) -> str:
+    if fd.section is not None or fd.example is None:
+        return ""
+    v = fd.example
+    if isinstance(v, list) and len(v) > 3 and fd.name != "fixed_consultations":
+        text = "[" + ", ".join(_yaml(x) for x in v[:2]) + ", ...]"
+    else:
+        text = _yaml(v)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    src = f" ({fd.example_source}.yaml)" if fd.example_in_file else ""
+    return f"`{_cell(text)}`{src}"
+
+
+def markdown(heading_level: int = 2) -> str:
+    """The reference of every field, one table per section."""
+    secs = sections()
+    h = "#" * heading_level
+    lines = []
+    for s in secs:
+        title = "Top level" if not s.path else f"`{s.path}`"
+        lines += [f"{h} {title} {{#{s.anchor}}}", ""]
+        if s.doc:
+            lines += [s.doc.replace("\n", " "), ""]
+        lines += [
+            "| field | type | unit | range | default | example | description |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for f in s.fields:
+            name = f"[`{f.name}`](#{anchor(f.section)})" if f.section else f"`{f.name}`"
+            lines.append(
+                "| "
+                + " | ".join(
+                    [
+                        name,
+                        _cell(f.type),
+                        _cell(f.unit),
+                        _cell(f.range),
+                        _cell(_default_cell(f)),
+                        _example_cell(f),
+                        _cell(f.description),
+                    ]
+                )
+                + " |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(markdown())
