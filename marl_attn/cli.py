@@ -2,6 +2,7 @@
 
 Subcommands: ``train [SCENARIO]`` trains the three phases and writes the report;
 ``evaluate RUN_DIR`` / ``plot RUN_DIR`` redo a run's evaluation or figures;
+``sweep SCENARIO...`` runs many trainings as Ray tasks and one report;
 ``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
 draws the road and the robot's camera view; ``bench world`` / ``bench env`` / ``bench learner``
 time the world's step, the env's own cost over it, and the learners.
@@ -69,6 +70,28 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("target", choices=["world", "env", "learner"], help="what to time")
     b.add_argument("--scenario", default="paper", help="bundled name or YAML path")
     b.add_argument("--steps", type=int, default=2000, help="world steps per mode")
+    w = sub.add_parser(
+        "sweep",
+        help="train a run per scenario, seed and parameter value as Ray tasks; one report",
+        description="Train one run per (scenario, parameter values, seed) as Ray tasks, on a "
+        "local Ray cluster or an existing one, and write OUT/sweep.md and OUT/sweep.json "
+        "(median and interquartile range over seeds). Started again with the same arguments, "
+        "it skips the finished runs and resumes the others. Needs Ray: "
+        "pip install 'marl-attn[ray]'. Example: marl-attn sweep paper winding --seeds 4 "
+        "--param learner.acl.penalty=20,40 --out runs/sweep",
+    )
+    w.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="bundled names or YAML paths")
+    w.add_argument("--seeds", type=int, default=3, metavar="N", help="seeds 0 .. N-1 each")
+    w.add_argument(
+        "--param", action="append", default=[], metavar="KEY=V1,V2",
+        help="a dotted scenario field and its values (YAML scalars); repeat for a grid",
+    )  # fmt: skip
+    w.add_argument("--address", default=None, help="join this Ray cluster (auto, HOST:PORT)")
+    w.add_argument("--num-cpus", type=int, default=None, metavar="K", help="local cluster CPUs")
+    w.add_argument("--out", default="runs/sweep", help="sweep directory (default runs/sweep)")
+    w.add_argument("--quick", action="store_true", help="short schedules (tests, tutorials)")
+    w.add_argument("--retries", type=int, default=2, help="further attempts of a failing run")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
 
 
@@ -99,6 +122,19 @@ def main(argv: list[str] | None = None) -> int:
                 f"{summary['run'].get('run_dir', '')}"
             )
             return 0
+        if args.command == "sweep":
+            from marl_attn.sweep import REPORT, run_sweep
+
+            index = run_sweep(
+                args.scenarios, args.out, seeds=args.seeds, params=args.param,
+                quick=args.quick, address=args.address, num_cpus=args.num_cpus,
+                retries=args.retries, progress=not args.no_progress,
+                command="marl-attn " + " ".join(argv if argv is not None else sys.argv[1:]),
+            )  # fmt: skip
+            c = index["counts"]
+            print(f"sweep: {c['done']} of {c['runs']} runs done, {c['failed']} failed; "
+                  f"report in {args.out}/{REPORT}")  # fmt: skip
+            return 1 if c["failed"] else 0
         if args.command in ("evaluate", "plot"):
             from marl_attn.run_files import evaluate_run, plot_run
 

@@ -38,6 +38,9 @@ class ScenarioError(ValueError):
         self.problems = list(problems)
         super().__init__("\n".join(self.problems))
 
+    def __reduce__(self):  # pickles whole (Ray sends errors between processes)
+        return (type(self), (self.problems,))
+
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
