@@ -147,6 +147,8 @@ def test_phase1_teaches_the_full_observer_the_advisors_actions():
         fo.learn(obs["full_observer"], act, rew["full_observer"], nobs["full_observer"],
                  term["full_observer"], trunc["full_observer"], i)  # fmt: skip
         obs = nobs
+        if not env.agents:  # a perturbation can end an episode (off the road too long)
+            obs, _ = env.reset()
     env.close()
     bal = _balanced_agreement(pred, taught)
     raw = float(np.mean(np.asarray(pred) == np.asarray(taught)))

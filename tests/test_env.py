@@ -218,7 +218,7 @@ def test_same_seed_same_episode_other_seed_differs(phase):
 
 # -- 3. phase semantics ----------------------------------------------------------------------
 def test_phase1_scripted_advisor_drives():
-    env = marl_attn.parallel_env("paper", phase=1)
+    env = marl_attn.parallel_env("paper", phase=1, phases__advisor_noise=0.0)
     env.reset(seed=0)
     acts = actions_for(env, decision(SLOW, 100.0))  # ignored: the advisor drives
     footprint, collisions, by, moved = [], 0, set(), 0
@@ -235,6 +235,28 @@ def test_phase1_scripted_advisor_drives():
     assert collisions == 0, f"{collisions} collisions in 200 steps of the scripted advisor"
     assert np.mean(footprint) > 0.98, f"footprint_on_road mean {np.mean(footprint):.4f} <= 0.98"
     assert moved > 100, f"only {moved} of 200 actions differ from the agents' 'slow'"
+
+
+def test_phase1_perturbations_run_random_actions_and_keep_the_advisors_label():
+    env = marl_attn.parallel_env("paper", phase=1, phases__advisor_noise=0.3)
+    env.reset(seed=0)
+    acts = actions_for(env, decision(SLOW, 1.0))
+    noise = labelled = 0
+    for _ in range(100):
+        _, _, terms, truncs, infos = env.step(acts)
+        info = infos["lde_mn"]
+        labelled += info["advisor_action"] is not None
+        if info["chosen_by"] == "noise":
+            noise += 1
+            assert info["motor_action"] != info["advisor_action"]
+        else:
+            assert info["motor_action"] == info["advisor_action"]
+        if not env.agents:
+            env.reset()
+    env.close()
+    # 30% perturbed, of which 4 in 5 differ from the advisor: about 24 of 100.
+    assert 10 <= noise <= 40, f"{noise} perturbed steps of 100 at advisor_noise 0.3"
+    assert labelled == 100, "every phase-1 motor step carries the advisor's label"
 
 
 def test_phase1_any_advisor_callable_drives():
