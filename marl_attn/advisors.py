@@ -16,13 +16,17 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from marl_attn.world.epuck import BODY_RADIUS, Pose, body_velocity, integrate
+import numpy as np
+import pybullet as p
+
+from marl_attn.world.epuck import BODY_RADIUS, body_velocity
 from marl_attn.world.track import Track
 
 FAST, LEFT, RIGHT, MEDIUM, SLOW = range(5)
 TOUCH = 2 * BODY_RADIUS  # [m] centre distance of two touching E-pucks
 _COLLISION_COST = 1e5
 _OFF_ROAD_COST = 1e3
+_STRIDE = 4  # centre-line samples between those a plan's poses are projected on
 
 
 @dataclass(frozen=True)
@@ -32,13 +36,17 @@ class DrivingParams:
     Steering: each control period the driver rolls each motor action out one period, then
     each motor action held for the rest of a ``horizon``-period plan, and runs the first action
     of the cheapest plan. A plan's cost sums, every period: (distance from the reference line
-    / ``lateral_scale``)^2 + (heading error / ``heading_scale``)^2, a steep penalty where the
-    body comes within ``road_margin`` of the road edge, a penalty for coming within
-    ``follow_gap`` of a robot in its way and a far larger one for touching one, and
-    ``speed_weight`` x 10 per fast-action period of progress missed (against a target speed).
+    / ``lateral_scale``)^2 + (heading error against the point ``lookahead`` down the reference
+    line / ``heading_scale``)^2; a steep penalty where the body comes within ``road_margin``
+    of the road edge; a penalty for closing within ``follow_gap`` behind a robot in the lane
+    it drives in, and a far larger one for coming within ``clearance`` of any robot; and
+    ``speed_weight`` x 10 per fast-action period of progress off the target speed. At the
+    plan's end, the road penalty also applies where the robot would swing to if it turned
+    back at once on its tightest turn (so that it never heads off the road too steeply to
+    recover).
     """
 
-    horizon: int = 3  # [control periods] length of a plan (first action, then one held)
+    horizon: int = 4  # [control periods] length of a plan (first action, then one held)
     lookahead: float = 0.10  # [m] down the road to the point the heading aims at
     lateral_scale: float = 0.01  # [m] offset from the reference line that costs 1 a period
     heading_scale: float = 0.35  # [rad] heading error that costs 1 a period
@@ -48,9 +56,12 @@ class DrivingParams:
     lead: float = 0.03  # [m] the reference line leads the robot by this much
     pass_distance: float = 0.45  # [m] arc length ahead within which a robot is in the way
     enter_gap: float = 0.15  # [m] least arc-length gap to a robot in a lane moved into
+    slot_gap: float = 0.25  # [m] least arc-length gap to a robot ahead to follow, to move in
     change_time: float = 2.0  # [s] a lane change, for the closing speeds of other robots
     follow_gap: float = 0.16  # [m] arc length kept to a robot ahead in the way
-    plan_time: float = 10.0  # [s] over which the two lanes' progress is compared
+    follow_time: float = 2.0  # [s] over which a follower closes to follow_gap
+    clearance: float = 0.01  # [m] least gap between the bodies of two robots in a plan
+    plan_time: float = 30.0  # [s] over which the two lanes' progress is compared
     pass_gain: float = 0.20  # [m] of progress over plan_time the left lane must offer more
     keep_right: float = 0.05  # [m] of progress the right lane may offer less, to go back
     wait_time: float = 8.0  # [s] how far ahead a blocked driver looks for a gap
@@ -83,25 +94,28 @@ class ScriptedAdvisor:
     """An expert driver on ground truth: keeps right (lane 0), overtakes on the left.
 
     **Lanes** (a rule the camera can read, which makes the demonstration learnable,
-    reference/learner.md). It drives in lane 0, and moves to lane 1 only when another robot
-    is in its way there and lane 1 offers ``pass_gain`` more progress over ``plan_time``
-    (the nearest robot ahead in each lane, moving on at its speed, less ``follow_gap``); it
-    returns to lane 0 as soon as lane 0 offers nearly as much (``keep_right``). A lane is
-    moved into only with room: no robot there within ``enter_gap``, widened by the closing
-    speed over ``change_time``; a robot ahead there too slow to follow (slower than the
-    ``slow`` action) must leave room to pass and return. A driver that wants to change lanes
-    but cannot picks the speed (fast, medium or slow) that opens a gap soonest, looking
-    ``wait_time`` ahead; slow if none does.
+    reference/learner.md). It drives in lane 0 and moves to lane 1 only when a robot is in
+    its way there (within ``pass_distance``) and lane 1 offers ``pass_gain`` more progress
+    over ``plan_time`` (the nearest robot ahead in each lane moving on at its speed, less
+    ``follow_gap``); it returns to lane 0 as soon as lane 0 offers nearly as much
+    (``keep_right``). It moves into a lane only with room: a robot behind there at least
+    ``enter_gap`` back, more if it closes in during a ``change_time`` lane change; a robot
+    ahead there at least ``slot_gap`` ahead if it can be followed (faster than the slow
+    action), else far enough to pass and return before it. A driver that wants to change
+    lanes but cannot picks the speed (fast, medium or slow) that opens a gap soonest, looking
+    ``wait_time`` ahead, without closing within ``follow_gap`` of the robot ahead (slow if
+    none does). Otherwise its target speed is the fast action's, less when a robot ahead in
+    its lane is within reach (closing to ``follow_gap`` over ``follow_time``).
 
     **Steering**: a short search over motor-action plans on exact kinematics, the other
     robots moving along their lanes (:class:`DrivingParams`); the reference line is the
     target lane's centre, reached from the present offset along a slope of at most
     ``change_slope``.
 
-    ``ScriptedAdvisor(track, motor_actions, control_period, **params)``: ``motor_actions``
-    are the five (left, right) wheel speeds [rad/s] in the order fast, left, right, medium,
-    slow, ``control_period`` [s] how long each is held; ``params`` are the fields of
-    :class:`DrivingParams`.
+    ``ScriptedAdvisor(track, motor_actions, control_period, **params)``: ``track`` the road
+    (:class:`marl_attn.world.track.Track`), ``motor_actions`` the five (left, right) wheel
+    speeds [rad/s] in the order fast, left, right, medium, slow, ``control_period`` [s] how
+    long each is held; ``params`` are fields of :class:`DrivingParams`.
     """
 
     name = "scripted"
@@ -152,6 +166,22 @@ class ScriptedAdvisor:
         self.vmax = max(max(self.speeds), 1e-6)
         self.vslow = min((v for v in self.speeds if v > 0), default=0.0)
         self.limit = track.half_width - BODY_RADIUS - self.params.road_margin
+        radii = [abs(v / w) for v, w in map(body_velocity, self.actions) if abs(w) > 1e-9]
+        self.turn_radius = min(radii, default=0.0)
+        self._plans()
+
+    def _plans(self) -> None:
+        """Every plan's speed and turn rate per period: action a, then b held."""
+        h = self.params.horizon
+        pairs = [(a, b) for a in range(5) for b in range(5 if h > 1 else 1)]
+        body = [body_velocity(w) for w in self.actions]
+        self._first = np.array([a for a, _ in pairs])
+        self._v = np.array([[body[a][0]] + [body[b][0]] * (h - 1) for a, b in pairs])
+        self._w = np.array([[body[a][1]] + [body[b][1]] * (h - 1) for a, b in pairs])
+        self._periods = np.arange(1, h + 1, dtype=float)
+        reach = self.vmax * self.dt * h
+        self._behind = int(0.1 / self.track.step)
+        self._ahead = int((reach + 0.2) / self.track.step)
 
     # -- acting --------------------------------------------------------------------------
     def __call__(self, truth, sensing=None) -> int:
@@ -177,16 +207,27 @@ class ScriptedAdvisor:
         here, there = self.lane, 1 - self.lane
         p_here, p_there = self._progress(others, here), self._progress(others, there)
         if here == 0:
-            want = p_there > p_here + prm.pass_gain
+            in_way = self._blocker(others, 0) <= prm.pass_distance
+            want = in_way and p_there > p_here + prm.pass_gain
         else:
             want = p_there >= p_here - prm.keep_right
         if not want:
-            return here, self.vmax
+            return here, self._follow_speed(others, here)
         blocker = self._blocker(others, here)
         if self._can_enter(others, there, blocker):
             self.lane = there
-            return there, self.vmax
+            return there, self._follow_speed(others, there)
         return here, self._wait_speed(others, there, blocker)
+
+    def _follow_speed(self, others: list[Other], lane: int) -> float:
+        """[m/s] the speed that closes to ``follow_gap`` behind the nearest robot ahead in
+        ``lane`` over ``follow_time`` (the fast action's if none is near)."""
+        prm = self.params
+        v = self.vmax
+        for o in others:
+            if o.lane == lane and o.ahead > 0:
+                v = min(v, o.speed + (o.ahead - prm.follow_gap) / prm.follow_time)
+        return min(max(v, self.vslow), self.vmax)
 
     def _progress(self, others: list[Other], lane: int) -> float:
         """[m] how far the robot could get in ``lane`` over ``plan_time``."""
@@ -213,8 +254,7 @@ class ScriptedAdvisor:
                 need = prm.enter_gap + max(0.0, o.speed - v_change) * prm.change_time
                 ok = -o.ahead >= need
             elif o.speed > self.vslow:  # ahead and followable: room to slot in behind it
-                need = prm.enter_gap + max(0.0, v_change - o.speed) * prm.change_time
-                ok = o.ahead >= need
+                ok = o.ahead >= prm.slot_gap
             else:  # ahead and too slow to follow: room to pass and return before it
                 t_pass = (min(passing, prm.pass_distance) + prm.enter_gap + TOUCH) / self.vmax
                 need = prm.enter_gap + (self.vmax - o.speed) * (t_pass + prm.change_time)
@@ -243,66 +283,174 @@ class ScriptedAdvisor:
 
     # -- steering ------------------------------------------------------------------------
     def _plan(self, truth, target: float, others: list[Other]) -> int:
-        """The first action of the cheapest plan towards lateral offset ``target``."""
-        near = [o for o in others if abs(o.ahead) < 0.6]
-        pose = Pose(truth.x, truth.y, truth.yaw)
-        s0 = truth.arc_length
-        best, best_cost = FAST, math.inf
-        for a, wheels in enumerate(self.actions):
-            p1 = integrate(pose, wheels, self.dt)
-            c1, hint = self._step_cost(p1, 1, s0, target, near, None)
-            rest = min(self._hold_cost(p1, b, hint, s0, target, near) for b in range(5))
-            if c1 + rest < best_cost:
-                best, best_cost = a, c1 + rest
-        return best
+        """The first action of the cheapest plan towards lateral offset ``target`` [m].
 
-    def _hold_cost(self, pose: Pose, b: int, hint: int, s0, target, others) -> float:
-        """Cost of holding action ``b`` for periods 2 .. horizon from ``pose``."""
-        total = 0.0
-        for t in range(2, self.params.horizon + 1):
-            pose = integrate(pose, self.actions[b], self.dt)
-            c, hint = self._step_cost(pose, t, s0, target, others, hint)
-            total += c
-        return total
-
-    def _step_cost(self, pose: Pose, t: int, s0, target, others, hint) -> tuple[float, int]:
-        """Cost of being at ``pose`` after ``t`` control periods, and the projection hint."""
+        All plans at once: action a for one period, then action b for the rest of the
+        horizon; poses (plans, periods) by exact kinematics, projected on the road nearby.
+        """
         prm = self.params
-        tr = self.track
-        pr = tr.project(pose.x, pose.y, hint=hint)
-        progress = (pr.arc_length - s0 + tr.length / 2) % tr.length - tr.length / 2
-        e = (pr.lateral - self._reference(target, progress)) / prm.lateral_scale
-        aim = self._reference(target, progress + prm.lookahead)
-        tx, ty, _ = tr.pose_at(pr.arc_length + prm.lookahead, aim)
-        want = math.atan2(ty - pose.y, tx - pose.x)
-        psi = ((pose.yaw - want + math.pi) % (2 * math.pi) - math.pi) / prm.heading_scale
+        x, y, yaw = self._rollouts(truth.x, truth.y, truth.yaw)
+        progress, lat, road = self._project(x, y, truth.arc_length)
+        t = self._periods
+        ref = self._reference(target, progress)
+        aim_ahead = progress + prm.lookahead
+        tx, ty = self._road_points(truth.arc_length + aim_ahead, self._reference(target, aim_ahead))
+        psi = _wrap(yaw - np.arctan2(ty - y, tx - x)) / prm.heading_scale
+        e = (lat - ref) / prm.lateral_scale
         cost = e * e + psi * psi
-        excess = abs(pr.lateral) - self.limit
-        if excess > 0:
-            cost += _OFF_ROAD_COST * (1.0 + 100.0 * (excess / 0.001) ** 2)
-        missed = abs(self._speed * t * self.dt - progress) / (self.vmax * self.dt)
+        cost += self._off_road(lat)
+        missed = np.abs(self._speed * t * self.dt - progress) / (self.vmax * self.dt)
         cost += prm.speed_weight * 10.0 * missed
-        cost += self._traffic_cost(progress, pr.lateral, t, others)
-        return cost, pr.index
+        for o in others:
+            if abs(o.ahead) < 0.6:
+                cost += self._traffic_cost(o, progress, lat, t, follow=o.lane == self.lane)
+        total = cost.sum(axis=1) + self._off_road(self._swing(lat[:, -1], yaw[:, -1] - road[:, -1]))
+        return int(self._first[np.argmin(total)])
 
-    def _reference(self, target: float, ahead: float) -> float:
+    def _off_road(self, lat: np.ndarray) -> np.ndarray:
+        """Cost of the body's centre at lateral offsets ``lat``: 0 within ``limit``, then a
+        step and a steep rise (1e3 at the limit, 1e5 a millimetre beyond)."""
+        excess = np.maximum(np.abs(lat) - self.limit, 0.0)
+        return np.where(excess > 0, _OFF_ROAD_COST * (1.0 + 1e8 * excess * excess), 0.0)
+
+    def _swing(self, lat: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """[m] the farthest lateral offset of a robot at ``lat`` heading ``heading`` [rad]
+        from the road's direction that turns back at once on the tightest turn."""
+        rel = _wrap(heading)
+        return lat + np.sign(rel) * self.turn_radius * (1.0 - np.cos(rel))
+
+    def _rollouts(self, x0: float, y0: float, yaw0: float):
+        """(x, y, yaw) [m, m, rad] of every plan after each period, shaped (plans, periods)."""
+        n, h = self._v.shape
+        x = np.empty((n, h))
+        y = np.empty((n, h))
+        yaw = np.empty((n, h))
+        px, py, pyaw = np.full(n, x0), np.full(n, y0), np.full(n, yaw0)
+        for k in range(h):
+            v, w = self._v[:, k], self._w[:, k]
+            yaw1 = pyaw + w * self.dt
+            turning = np.abs(w) > 1e-9
+            r = np.where(turning, v / np.where(turning, w, 1.0), 0.0)
+            line = v * self.dt
+            px = px + np.where(turning, r * (np.sin(yaw1) - np.sin(pyaw)), line * np.cos(pyaw))
+            py = py + np.where(turning, -r * (np.cos(yaw1) - np.cos(pyaw)), line * np.sin(pyaw))
+            pyaw = yaw1
+            x[:, k], y[:, k], yaw[:, k] = px, py, pyaw
+        return x, y, yaw
+
+    def _project(self, x: np.ndarray, y: np.ndarray, s0: float):
+        """(progress along the road from ``s0`` [m], lateral offset [m], the road's direction
+        [rad]) at points near ``s0``."""
+        tr = self.track
+        n = len(tr.s)
+        i0 = int(s0 / tr.step)
+        offsets = np.arange(-self._behind, self._ahead + 1, _STRIDE)
+        idx = (i0 + offsets) % n
+        pts, tans = tr.points[idx], tr.tangents[idx]
+        rel = (i0 * tr.step - s0) + offsets * tr.step
+        xy = np.stack([x.ravel(), y.ravel()], axis=1)
+        d2 = ((xy[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
+        j = np.argmin(d2, axis=1)
+        d = xy - pts[j]
+        tj = tans[j]
+        along = d[:, 0] * tj[:, 0] + d[:, 1] * tj[:, 1]
+        lat = -d[:, 0] * tj[:, 1] + d[:, 1] * tj[:, 0]
+        heading = np.arctan2(tj[:, 1], tj[:, 0])
+        shape = x.shape
+        return (rel[j] + along).reshape(shape), lat.reshape(shape), heading.reshape(shape)
+
+    def _road_points(self, s: np.ndarray, lateral: np.ndarray):
+        """(x, y) [m] of the road points at arc lengths ``s`` and lateral offsets ``lateral``."""
+        tr = self.track
+        n = len(tr.s)
+        f = (s % tr.length) / tr.step
+        i = f.astype(np.intp) % n
+        w = (f - np.floor(f))[..., None]
+        j = (i + 1) % n
+        at = (1 - w) * tr.points[i] + w * tr.points[j]
+        tan = (1 - w) * tr.tangents[i] + w * tr.tangents[j]
+        tan /= np.hypot(tan[..., 0], tan[..., 1])[..., None]
+        return at[..., 0] - tan[..., 1] * lateral, at[..., 1] + tan[..., 0] * lateral
+
+    def _reference(self, target: float, ahead):
         """[m] the lateral offset to be at ``ahead`` metres down the road: the target lane's
         centre, reached from the present offset along a slope of at most ``change_slope``."""
         prm = self.params
-        reach = prm.change_slope * (max(ahead, 0.0) + prm.lead)
-        return self._lat0 + min(max(target - self._lat0, -reach), reach)
+        reach = prm.change_slope * (np.maximum(ahead, 0.0) + prm.lead)
+        return self._lat0 + np.clip(target - self._lat0, -reach, reach)
 
-    def _traffic_cost(self, progress: float, lat: float, t: int, others) -> float:
-        """Cost of the other robots' places after ``t`` periods, the robot ``progress``
-        metres down the road at lateral offset ``lat``."""
+    def _traffic_cost(self, o: Other, progress, lat, t, follow: bool) -> np.ndarray:
+        """Cost of robot ``o`` after ``t`` periods to plans at (``progress``, ``lat``);
+        ``follow``: it is in the lane driven in, keep ``follow_gap`` behind it."""
         prm = self.params
-        cost = 0.0
-        for o in others:
-            ds = o.ahead + o.speed * self.dt * t - progress
-            dl = o.lateral - lat
-            dist = math.hypot(ds, dl)
-            if dist < TOUCH + 0.006:
-                cost += _COLLISION_COST * (1.0 + (TOUCH + 0.006 - dist) / 0.01)
-            if abs(dl) < TOUCH + 0.01 and 0.0 < ds < prm.follow_gap:
-                cost += 300.0 * ((prm.follow_gap - ds) / prm.follow_gap) ** 2
-        return cost
+        ds = o.ahead + o.speed * self.dt * t - progress
+        dl = o.lateral - lat
+        near = TOUCH + prm.clearance - np.hypot(ds, dl)
+        cost = np.where(near > 0, _COLLISION_COST * (1.0 + near / 0.01), 0.0)
+        if not follow:
+            return cost
+        behind = (np.abs(dl) < TOUCH + prm.clearance) & (ds > 0.0) & (ds < prm.follow_gap)
+        return cost + np.where(behind, 300.0 * ((prm.follow_gap - ds) / prm.follow_gap) ** 2, 0.0)
+
+
+#: The paper's keys: up arrow fast, left arrow left, right arrow right, m medium, s slow.
+KEYS = {
+    p.B3G_UP_ARROW: FAST,
+    p.B3G_LEFT_ARROW: LEFT,
+    p.B3G_RIGHT_ARROW: RIGHT,
+    ord("m"): MEDIUM,
+    ord("s"): SLOW,
+}
+_PRESSED = p.KEY_WAS_TRIGGERED | p.KEY_IS_DOWN
+
+
+class KeyboardAdvisor:
+    """A person drives with the paper's keys in the PyBullet GUI (``render_mode="human"``).
+
+    Up arrow fast, left arrow left, right arrow right, ``m`` medium, ``s`` slow. The last
+    action chosen is held while no key is pressed; each episode starts with the scenario's
+    ``robot.initial_action``. ``attach(world)`` (the env calls it) takes the world's GUI
+    client and turns off the GUI's own keyboard shortcuts (``s`` would toggle shadows).
+    """
+
+    name = "keyboard"
+
+    def __init__(self):
+        self.client = None
+        self.initial = MEDIUM
+        self.action = MEDIUM
+
+    def attach(self, world) -> None:
+        """Read keys from ``world``'s client, which must be a GUI connection."""
+        info = world.client.getConnectionInfo()
+        if info.get("connectionMethod") != p.GUI:
+            raise ValueError(
+                "KeyboardAdvisor needs the PyBullet GUI: create the env with "
+                'render_mode="human" (this world is a DIRECT connection)'
+            )
+        self.client = world.client
+        self.client.configureDebugVisualizer(p.COV_ENABLE_KEYBOARD_SHORTCUTS, 0)
+        names = ("fast", "left", "right", "medium", "slow")
+        self.initial = names.index(world.scenario.robot.initial_action)
+        self.action = self.initial
+
+    def reset(self) -> None:
+        """A new episode: back to the initial action."""
+        self.action = self.initial
+
+    def __call__(self, truth=None, sensing=None) -> int:
+        """The action of the last key pressed (the one before if none is pressed now)."""
+        if self.client is None:
+            raise RuntimeError(
+                "KeyboardAdvisor is not attached to a world: pass it to "
+                'marl_attn.parallel_env(..., render_mode="human", advisor=KeyboardAdvisor())'
+            )
+        for key, state in self.client.getKeyboardEvents().items():
+            if key in KEYS and state & _PRESSED:
+                self.action = KEYS[key]
+        return self.action
+
+
+def _wrap(a):
+    """Angles wrapped into [-pi, pi)."""
+    return (a + np.pi) % (2 * np.pi) - np.pi

@@ -143,7 +143,7 @@ def test_phase1_teaches_the_full_observer_the_advisors_actions():
         i = info["full_observer"]
         if step >= 2000:  # judged on states after 2000 demonstrations, before learning them
             pred.append(int(np.argmax(act["belief"])))
-            taught.append(i["motor_action"])
+            taught.append(i["advisor_action"])  # the advisor's choice, not a perturbation
         fo.learn(obs["full_observer"], act, rew["full_observer"], nobs["full_observer"],
                  term["full_observer"], trunc["full_observer"], i)  # fmt: skip
         obs = nobs
