@@ -209,8 +209,9 @@ def _us(fn, n: int) -> float:
 
 def bench_learner(scenario: str = "paper", steps: int = 2000) -> dict:
     """Microseconds per update / belief / expertness at d = 4, 8, 32, 35 with 64 components,
-    and the learning cost of all agents per motor step (act + learn of the 7 LDEs and the full
-    observer at their default sizes, filled to capacity). Last line: one JSON object."""
+    and the cost of all agents per motor step: ``act`` + ``learn`` of the 7 LDE agents and
+    the full observer at their default sizes, filled to capacity, in phase 1 (a demonstration:
+    product-aware imitation and the TD update) and after it. Last line: one JSON object."""
     from marl_attn.agents.lde import DEFAULTS
 
     _one_core()
@@ -223,20 +224,32 @@ def bench_learner(scenario: str = "paper", steps: int = 2000) -> dict:
             "belief_us": round(_us(partial(lr.belief, x), steps), 1),
             "expertness_us": round(_us(partial(lr.expertness, x), steps), 1),
         }
+    import numpy as np
+
+    from marl_attn.agents.lde import LDEAgent
+
     agents = []
-    for dim, kind in [(4, "vision")] * 6 + [(8, "ir"), (32, "full_observer")]:
-        k = DEFAULTS[kind]["k_max"]
-        lr, rng = _filled_learner(dim, k, critic_mode="auto")
-        agents.append((lr, rng.random(dim), rng.random(dim)))
+    kinds = [("lde_mn", 4, "vision")] * 6 + [
+        ("lde_ir", 8, "ir"),
+        ("full_observer", 32, "full_observer"),
+    ]
+    for i, (agent_id, dim, kind) in enumerate(kinds):
+        agent = LDEAgent.for_agent(agent_id, dim, seed=i)
+        agent.learner, rng = _filled_learner(dim, DEFAULTS[kind]["k_max"], critic_mode="auto")
+        agents.append((agent, rng.random(dim), rng.random(dim)))
+    beliefs = np.full((7, 5), 0.2)
+    demo = {"motor_step": True, "motor_action": 0, "advisor_action": 0, "chosen_by": "advisor",
+            "phase": 1, "lde_beliefs": beliefs}  # fmt: skip
+    fused = {**demo, "advisor_action": None, "chosen_by": "lde_mn", "phase": 2}
 
-    def motor_step():
-        for lr, x, xn in agents:
-            lr.belief(x)
-            lr.expertness(x)
-            lr.update(x, 0, -0.1, xn, False)
+    def motor_step(info):
+        for agent, x, xn in agents:
+            agent.learn(x, agent.act(x), -0.1, xn, False, False, info)
 
-    per_step = _us(motor_step, max(50, steps // 20)) / 1e3
-    result["per_motor_step_ms"] = round(per_step, 3)
+    n = max(50, steps // 20)
+    result["per_motor_step_ms"] = round(_us(partial(motor_step, demo), n) / 1e3, 3)
+    result["per_motor_step_ms_after_phase1"] = round(_us(partial(motor_step, fused), n) / 1e3, 3)
+    per_step = result["per_motor_step_ms"]
     print("learner, 64 components:")
     for dim in ("4", "8", "32", "35"):
         r = result[dim]
@@ -246,7 +259,8 @@ def bench_learner(scenario: str = "paper", steps: int = 2000) -> dict:
         )
     print(
         f"  all agents (6 vision LDEs, IR, full observer with {DEFAULTS['full_observer']['k_max']}"
-        f" components): {per_step:.3f} ms a motor step"
+        f" components), act + learn: {per_step:.3f} ms a motor step in phase 1 (imitation and"
+        f" TD), {result['per_motor_step_ms_after_phase1']:.3f} ms after it"
     )
     print(json.dumps(result))
     return result
