@@ -123,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
             )
             return 0
         if args.command == "sweep":
-            from marl_attn.sweep import REPORT, run_sweep
+            from marl_attn.sweep import run_sweep
+            from marl_attn.sweep_report import REPORT
 
             index = run_sweep(
                 args.scenarios, args.out, seeds=args.seeds, params=args.param,

@@ -81,7 +81,7 @@ def test_acl_learns_whom_to_consult(mode):
     assert counts["B"] == pytest.approx(2.0, abs=0.1), f"{mode}: {counts} (B needs one more look)"
 
 
-def test_acl_with_untrained_values_over_consults_compared_with_trained():
+def test_an_untrained_acl_does_not_already_stop_at_the_gist():
     rng = np.random.default_rng(1)
     fresh = ACLAgent(seed=1)
     fresh.greedy = True

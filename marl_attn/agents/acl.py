@@ -27,13 +27,12 @@ Exploration is epsilon-greedy over allowed options, epsilon falling linearly fro
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from marl_attn.agents.critic import KalmanCritic
-from marl_attn.agents.learner import save_npz_atomic
+from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.mixture import Mixture
 from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
 
@@ -268,23 +267,18 @@ class ACLAgent:
             "rng": self.rng.bit_generator.state,
             "contexts": sorted(self.contexts),
         }
-        arrays = {"meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)}
+        arrays = {}
         for key, ctx in self.contexts.items():
             for k, v in ctx.mix.state().items():
                 arrays[f"c{key}_mix_{k}"] = v
             arrays[f"c{key}_w"] = np.stack([c.w for c in ctx.q])
             arrays[f"c{key}_P"] = np.stack([c.P for c in ctx.q])
             arrays[f"c{key}_steps"] = np.array([c._steps for c in ctx.q])
-        save_npz_atomic(path, arrays)
-        return path
+        return save_agent_file(path, meta, arrays)
 
     @classmethod
     def load(cls, path) -> ACLAgent:
-        path = Path(path)
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode())
-            if meta.get("format") != FORMAT:
-                raise ValueError(f"{path}: not an ACL file ({meta.get('format')!r})")
+        with open_agent_file(path, FORMAT, "an ACL") as (z, meta):
             agent = cls(**meta["config"])
             for key in meta["contexts"]:
                 ctx = agent._context(int(key))

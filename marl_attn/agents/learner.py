@@ -32,15 +32,14 @@ belief ** (1 / tau) (``exploration="temperature"``) or is epsilon-greedy.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
 from marl_attn.agents.critic import KalmanCritic
+from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.mixture import Mixture
 
 FORMAT = "marl_attn.learner/1"
@@ -349,18 +348,12 @@ class BayesianPartitionLearner:
         arrays = {f"mix_{k}": v for k, v in self.mix.state().items()}
         arrays.update({f"critic_{k}": v for k, v in self.critic.state().items()})
         arrays.update(W=self.W, N=self.N, rsum=self.rsum)
-        arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-        save_npz_atomic(path, arrays)
-        return path
+        return save_agent_file(path, meta, arrays)
 
     @classmethod
     def load(cls, path) -> BayesianPartitionLearner:
         """A learner that behaves exactly as the saved one (same beliefs, same RNG stream)."""
-        path = Path(path)
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode())
-            if meta.get("format") != FORMAT:
-                raise ValueError(f"{path}: not a learner file ({meta.get('format')!r})")
+        with open_agent_file(path, FORMAT, "a learner") as (z, meta):
             lr = cls(meta["dim"], meta["n_actions"], seed=meta["seed"], **meta["params"])
             lr.mix.set_state({k[4:]: z[k] for k in z.files if k.startswith("mix_")})
             lr.critic.set_state({k[7:]: z[k] for k in z.files if k.startswith("critic_")})
@@ -371,17 +364,6 @@ class BayesianPartitionLearner:
         lr.updates = meta["updates"]
         lr.rng.bit_generator.state = meta["rng"]
         return lr
-
-
-def save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def _logsumexp(v: np.ndarray) -> float:

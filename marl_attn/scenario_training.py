@@ -1,0 +1,172 @@
+"""The scenario sections that drive learning: the learners' hyperparameters per kind of
+agent (``learner``) and the curriculum (``phases``: episodes, quick schedule, corrections)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from marl_attn.scenario_base import _Model
+
+
+class _Hyper(_Model):
+    """Hyperparameters that default to the agent's own when left out (null)."""
+
+    def given(self) -> dict:
+        """The fields that are set."""
+        return {k: v for k, v in self.model_dump().items() if v is not None}
+
+
+class LearnerHyper(_Hyper):
+    """Hyperparameters of one kind of LDE (see marl_attn.agents.learner.LearnerParams for what
+    each does); a field left out (null) keeps the agent kind's default."""
+
+    k_max: int | None = Field(None, ge=1, le=5000, description="components at most")
+    sigma0: float | None = Field(None, gt=0, le=1, description="initial std of a component")
+    beta: float | None = Field(None, gt=0, lt=1, description="novelty: chi2 1 - beta quantile")
+    var_floor: float | None = Field(None, gt=0, description="smallest component variance")
+    gamma: float | None = Field(None, ge=0, le=1, description="critic discount")
+    eta: float | None = Field(None, gt=0, description="association learning rate")
+    eps_w: float | None = Field(None, gt=0, description="smallest association evidence")
+    prior: Literal["tempered", "evidence", "uniform"] | None = Field(
+        None, description="the prior P(a)"
+    )
+    prior_power: float | None = Field(None, ge=0, description="exponent of the tempered prior")
+    kp0: float | None = Field(None, gt=0, description="critic: initial weight variance")
+    kq: float | None = Field(None, ge=0, description="critic: process noise")
+    kr: float | None = Field(None, gt=0, description="critic: observation noise")
+    critic_mode: Literal["auto", "full", "diagonal"] | None = Field(
+        None, description="critic covariance (auto: full up to 128 components)"
+    )
+    critic_backend: Literal["fast", "filterpy"] | None = Field(
+        None, description="critic implementation"
+    )
+    prune: bool | None = Field(None, description="drop old, light components")
+    prune_age: float | None = Field(None, ge=0, description="prune after this many updates")
+    prune_mass: float | None = Field(None, ge=0, description="prune below this soft mass")
+    prune_keep: int | None = Field(None, ge=1, description="never prune below this many")
+    exploration: Literal["temperature", "epsilon"] | None = Field(
+        None, description="how act explores"
+    )
+    tau: float | None = Field(None, gt=0, description="sampling temperature")
+    epsilon: float | None = Field(None, ge=0, le=1, description="epsilon-greedy probability")
+    expert_n0: float | None = Field(None, gt=0, description="expertness: visits for half")
+    expert_r_scale: float | None = Field(None, gt=0, description="expertness: reward scale")
+    split: bool | None = Field(None, description="split where a good action disagrees")
+    split_scale: float | None = Field(None, gt=0, le=1, description="std of a split, x sigma0")
+    demo_eta: float | None = Field(None, gt=0, description="rate of demonstrated actions")
+    rl_eta: float | None = Field(None, gt=0, description="rate of TD-weighted actions")
+    learn_in_phase3: bool | None = Field(None, description="LDEs keep learning in phase 3")
+    ensemble_boost: float | None = Field(
+        None, ge=0, description="product-aware imitation weight (0: plain imitation)"
+    )
+    ensemble_contrast: float | None = Field(
+        None, ge=0, description="how strongly actions the product wrongly preferred shrink"
+    )
+
+
+class ACLHyper(_Hyper):
+    """Hyperparameters of the ACL agent (see marl_attn.agents.acl)."""
+
+    mode: Literal["hindsight", "td"] | None = Field(
+        None, description="hindsight targets (default) or TD from returns (the paper's)"
+    )
+    motor: Literal["product", "learned"] | None = Field(
+        None, description="motor action: argmax of the consulted beliefs' product, or learned"
+    )
+    penalty: float | None = Field(None, ge=0, description="hindsight: a wrong stop's cost")
+    gamma: float | None = Field(None, ge=0, le=1, description="discount across motor steps")
+    gamma_mental: float | None = Field(None, ge=0, le=1, description="across consultations")
+    k_max: int | None = Field(None, ge=1, le=5000, description="components per attended set")
+    sigma0: float | None = Field(None, gt=0, le=1, description="initial std of a component")
+    p0: float | None = Field(None, gt=0, description="option values: initial variance")
+    q: float | None = Field(None, ge=0, description="option values: process noise")
+    r_var: float | None = Field(None, gt=0, description="option values: observation noise")
+    epsilon_start: float | None = Field(None, ge=0, le=1, description="exploration at first")
+    epsilon_end: float | None = Field(None, ge=0, le=1, description="exploration at the end")
+    explore_decisions: int | None = Field(None, ge=1, description="decisions of the decay")
+
+
+class Learner(_Model):
+    """The learners' hyperparameters per kind of agent."""
+
+    vision: LearnerHyper = Field(default_factory=LearnerHyper, description="the 6 vision LDEs")
+    ir: LearnerHyper = Field(default_factory=LearnerHyper, description="the IR LDE")
+    full_observer: LearnerHyper = Field(default_factory=LearnerHyper)
+    acl: ACLHyper = Field(default_factory=ACLHyper)
+
+
+class Quick(_Model):
+    """The short schedule of ``--quick`` (tests and tutorials)."""
+
+    phase1_episodes: int = Field(1, ge=0, description="phase-1 episodes")
+    phase2_episodes: int = Field(1, ge=0, description="phase-2 episodes")
+    phase3_episodes: int = Field(2, ge=0, description="phase-3 episodes")
+    evaluation_episodes: int = Field(1, ge=1, description="greedy episodes per policy")
+    max_motor_steps: int = Field(200, ge=1, description="motor steps an episode at most")
+
+
+class Corrections(_Model):
+    """The advisor's corrections in phases 2 and 3 (paper Fig. 1; see marl_attn.correctors)."""
+
+    phase2: bool = Field(False, description="the scripted corrector may step in in phase 2")
+    phase3: bool = Field(False, description="the scripted corrector may step in in phase 3")
+    start_probability: float = Field(
+        1.0,
+        ge=0.0,
+        le=1.0,
+        description="the chance it is asked at a motor step, falling linearly to 0 over the "
+        "phase's episodes",
+    )
+    min_gap: float = Field(
+        0.02, ge=0.0, description="[m] it steps in when a body gap would fall below this"
+    )
+    max_overhang: float = Field(
+        0.0, ge=0.0, description="[m] or when the body would reach this far past the road's edge"
+    )
+
+
+class Phases(_Model):
+    """The three-phase curriculum (paper section III) and the evaluation after it."""
+
+    phase1_episodes: int = Field(8, ge=0, description="episodes in which the advisor drives")
+    advisor_noise: float = Field(
+        0.2,
+        ge=0.0,
+        le=1.0,
+        description="phase 1: probability that a random motor action runs instead of the "
+        "advisor's, so that the learners see how the advisor recovers",
+    )
+    phase2_fusion: Literal["max_expertness", "product"] = Field(
+        "max_expertness", description="the fusion rule of phase 2 (the paper's: max)"
+    )
+    phase2_min_episodes: int = Field(1, ge=0, description="phase-2 episodes at least")
+    phase2_max_episodes: int = Field(4, ge=0, description="phase-2 episodes at most")
+    phase2_tolerance: float = Field(
+        0.05,
+        ge=0.0,
+        description="phase 2 has converged when the motor reward per step of an episode "
+        "differs from the previous one's by less than this",
+    )
+    phase3_episodes: int = Field(20, ge=0, description="episodes in which the ACL drives")
+    evaluation_episodes: int = Field(5, ge=1, description="greedy episodes per policy")
+    checkpoint_every: int = Field(5, ge=1, description="checkpoint every this many episodes")
+    fixed_consultations: list[
+        Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"]
+    ] = Field(
+        ["lde_mn", "lde_mf", "lde_ir"],
+        min_length=1,
+        description="the fixed attention baseline's consultations every decision",
+    )
+    corrections: Corrections = Field(default_factory=Corrections)
+    quick: Quick = Field(default_factory=Quick)
+
+    @model_validator(mode="after")
+    def _phase2(self) -> Phases:
+        if self.phase2_min_episodes > self.phase2_max_episodes:
+            raise ValueError(
+                f"phase2_min_episodes {self.phase2_min_episodes} exceeds phase2_max_episodes "
+                f"{self.phase2_max_episodes}"
+            )
+        return self
