@@ -73,7 +73,7 @@ def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None) ->
     stats = EpisodeStats(phase=env.phase)
     prev = {a: None for a in env.agents}
     decision_situation = None
-    first = 2 if env.scenario.perception.gist else 1  # the first free look of a decision
+    first = len(env.scenario.perception.gist_ldes) + 1  # the first free look of a decision
     while env.agents:
         live = list(env.agents)
         actions = {a: agents[a].act(obs[a], prev[a]) for a in live}

@@ -106,12 +106,16 @@ class Consultations:
 
     ``beliefs``: (7, 5) float32, rows of unattended LDEs zero; ``attended``: (7,) int8 flags;
     ``mask()``: (12,) int8, consulting an attended LDE is masked; after all seven only motor
-    actions remain. ``forced``: at the start of a decision with a gist, only the gist's
-    consultation is allowed.
+    actions remain. ``forced``: at the start of a decision with a gist (a sequence of LDE
+    indices), only the gist's next consultation is allowed until all of it is consulted.
     """
 
-    def __init__(self, gist: int | None):
-        self.gist = gist
+    def __init__(self, gist=None):
+        if gist is None:
+            gist = ()
+        elif isinstance(gist, int | np.integer):
+            gist = (int(gist),)
+        self.gist = tuple(int(g) for g in gist)
         self.beliefs = np.zeros((N_LDES, N_MOTOR), dtype=np.float32)
         self.attended = np.zeros(N_LDES, dtype=np.int8)
         self.count = 0
@@ -124,12 +128,12 @@ class Consultations:
 
     @property
     def forced(self) -> bool:
-        return self.gist is not None and self.count == 0
+        return self.count < len(self.gist)
 
     def mask(self) -> np.ndarray:
         m = np.zeros(N_ACL_ACTIONS, dtype=np.int8)
         if self.forced:
-            m[self.gist] = 1
+            m[self.gist[self.count]] = 1
             return m
         m[:N_LDES] = 1 - self.attended
         m[N_LDES:] = 1

@@ -20,8 +20,9 @@ def departures(scenario) -> list[str]:
     """How this run differs from the paper, from the scenario's settings."""
     out = []
     p, lrn = scenario.perception, scenario.learner
-    if p.gist != "lde_mn":
-        out.append(f"the gist (default consultation) is {p.gist}, not the paper's lde_mn")
+    if p.gist_ldes != ("lde_mn",):
+        gist = " then ".join(p.gist_ldes) or "none"
+        out.append(f"the gist (default consultations) is {gist}, not the paper's lde_mn")
     mode = lrn.acl.mode or "hindsight"
     if mode == "hindsight":
         out.append(

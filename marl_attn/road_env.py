@@ -57,8 +57,9 @@ the current decision, zeros otherwise (paper eq. 6).
    product of all beliefs (`"product"`), or one agent alone (an agent id, e.g.
    `"full_observer"`: the paper's no-attention baseline).
 3. No full observer. Each step is one ACL decision step. With a gist (`perception.gist`,
-   `lde_mn` by default, the paper's footnote 6) a decision starts with the mask allowing only
-   the gist's consultation. A consultation puts that LDE's belief (its action this step) into
+   `lde_mn` by default, the paper's footnote 6; or a list such as `[lde_mn, lde_ir]`) a
+   decision starts with the mask allowing only the gist's consultations, one at a time in
+   the gist's order. A consultation puts that LDE's belief (its action this step) into
    the ACL's observation and costs its perceptual cost; the world does not move (unless
    `perception.latency` > 0). A motor action moves the world one control period; then the
    next decision begins. Consulting an LDE twice in a decision is masked; after all seven
@@ -172,8 +173,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self.agents: list[str] = []
         self.task = Task(self.scenario)
         self.ends = EpisodeEnd(self.scenario.episode)
-        gist = self.scenario.perception.gist
-        self.consultations = fz.Consultations(LDES.index(gist) if gist else None)
+        gist = self.scenario.perception.gist_ldes
+        self.consultations = fz.Consultations([LDES.index(g) for g in gist])
         fo_ir = self.scenario.perception.full_observer_ir
         self._obs_spaces = {a: _observation_space(a, fo_ir) for a in AGENTS}
         self._act_spaces = {a: action_space(a) for a in AGENTS}

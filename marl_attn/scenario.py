@@ -283,12 +283,17 @@ class Costs(_Model):
     ir: float = Field(-0.5, le=0.0, description="the eight IR sensors")
 
 
+LdeName = Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"]
+
+
 class Perception(_Model):
     """Consultations in phase 3 and what the full observer sees."""
 
     costs: Costs = Field(default_factory=Costs)
-    gist: Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"] | None = (
-        Field("lde_mn", description="the default consultation each decision starts with")
+    gist: LdeName | list[LdeName] | None = Field(
+        "lde_mn",
+        description="the default consultation(s) each decision starts with, in this order: one "
+        "LDE (the paper's footnote 6: lde_mn), a list of distinct LDEs, or null for none",
     )
     gist_charged: bool = Field(True, description="the gist costs like any other consultation")
     latency: float = Field(
@@ -304,6 +309,24 @@ class Perception(_Model):
     average_punishment_unit: float = Field(
         -2.0, le=0.0, description="the paper's footnote 9 unit for the full observer's total"
     )
+
+    @field_validator("gist")
+    @classmethod
+    def _distinct_gist(cls, v):
+        if isinstance(v, list):
+            if not v:
+                raise ValueError("an empty list: give at least one LDE, or null for no gist")
+            twice = sorted({x for x in v if v.count(x) > 1})
+            if twice:
+                raise ValueError(f"{', '.join(twice)} given more than once")
+        return v
+
+    @property
+    def gist_ldes(self) -> tuple[str, ...]:
+        """The gist as a tuple of LDE ids, in the order they are consulted (empty: none)."""
+        if self.gist is None:
+            return ()
+        return (self.gist,) if isinstance(self.gist, str) else tuple(self.gist)
 
 
 class Episode(_Model):

@@ -22,7 +22,34 @@ _ABSENT = object()  # a field the data does not have
 
 
 def pydantic_problems(err: ValidationError) -> list[Problem]:
-    return [_problem(e) for e in err.errors(include_url=False)]
+    return [_problem(e) for e in _one_union_member(err.errors(include_url=False))]
+
+
+def _is_tag(part) -> bool:
+    """A union member's tag in an error's location (``literal[...]``, ``list[...]``, ``str``)."""
+    return isinstance(part, str) and ("[" in part or part in ("str", "int", "float", "bool"))
+
+
+def _one_union_member(errors: list[dict]) -> list[dict]:
+    """A value that fits no member of a union (``perception.gist``: one LDE or a list) fails
+    once per member; keep the errors of the member that got furthest into the value (the first
+    on a tie), with the member's tag taken out of the location."""
+    plain, members = [], {}
+    for e in errors:
+        loc = tuple(e["loc"])
+        i = next((k for k, part in enumerate(loc) if _is_tag(part)), None)
+        if i is None:
+            plain.append(e)
+            continue
+        rest = tuple(part for part in loc[i + 1 :] if not _is_tag(part))
+        members.setdefault(loc[:i], {}).setdefault(loc[i], []).append(
+            {**e, "loc": loc[:i] + rest}
+        )
+    for by_tag in members.values():
+        depth = {tag: max(len(e["loc"]) for e in errs) for tag, errs in by_tag.items()}
+        best = max(by_tag, key=lambda tag: depth[tag])  # max keeps the first of equals
+        plain.extend(by_tag[best])
+    return plain
 
 
 def _problem(e: dict) -> Problem:

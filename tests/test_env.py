@@ -413,6 +413,23 @@ def test_phase3_without_gist_any_action_starts_a_decision():
     env.close()
 
 
+def test_phase3_gist_of_two_ldes_is_consulted_in_order_then_the_choice_is_free():
+    env = marl_attn.parallel_env("paper", phase=3, perception__gist=["lde_mn", "lde_ir"], **LONG)
+    obs, _ = env.reset(seed=0)
+    for _decision in range(2):
+        assert obs["acl"]["action_mask"].tolist() == [1] + [0] * 11, "first: MN only"
+        obs, rewards, *_ = env.step(actions_for(env, decision(FAST), CONSULT["lde_mn"]))
+        assert rewards["acl"] == -1.5, f"the gist's MN cost {rewards['acl']}"
+        assert obs["acl"]["action_mask"].tolist() == [0] * 6 + [1] + [0] * 5, "then IR only"
+        obs, rewards, *_, infos = env.step(actions_for(env, decision(FAST), CONSULT["lde_ir"]))
+        assert rewards["acl"] == -0.5, f"the gist's IR cost {rewards['acl']}"
+        assert infos["acl"]["consultations"] == 2
+        assert obs["acl"]["action_mask"].tolist() == [0] + [1] * 5 + [0] + [1] * 5, "free"
+        obs, *_, infos = env.step(actions_for(env, decision(FAST), MOTOR + MEDIUM))
+        assert infos["acl"]["motor_step"], "a motor action ends the decision"
+    env.close()
+
+
 def test_phase3_other_gist_and_free_gist():
     env = marl_attn.parallel_env("paper", phase=3, perception__gist="lde_ir", **LONG)
     obs, _ = env.reset(seed=0)

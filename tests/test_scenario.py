@@ -486,3 +486,27 @@ def test_main_writes_the_schema_and_validates(tmp_path, capsys):
     assert schema_text().endswith("}\n")
     assert main(["paper", "winding"]) == 0
     assert capsys.readouterr().out.splitlines()[-2:] == ["ok: paper", "ok: winding"]
+
+
+def test_a_gist_of_several_ldes_and_its_errors(tmp_path):
+    sc = load(write(tmp_path, BASE + "perception:\n  gist: [lde_mn, lde_ir]\n"), {})
+    assert sc.perception.gist_ldes == ("lde_mn", "lde_ir")
+    assert load(write(tmp_path, BASE), {}).perception.gist_ldes == ("lde_mn",)
+    none = load(write(tmp_path, BASE + "perception:\n  gist: null\n"), {})
+    assert none.perception.gist_ldes == ()
+    name, lines = problems(tmp_path, BASE + "perception:\n  gist: [lde_mn, lde_ir, lde_mn]\n")
+    assert lines == [
+        f"{name}:5: perception.gist: lde_mn given more than once "
+        "(got ['lde_mn', 'lde_ir', 'lde_mn'])"
+    ]
+    name, lines = problems(tmp_path, BASE + "perception:\n  gist: []\n")
+    assert lines == [
+        f"{name}:5: perception.gist: an empty list: give at least one LDE, or null for no gist "
+        "(got [])"
+    ]
+    # a value that fits neither form: one line, from the form it came closest to
+    name, lines = problems(tmp_path, BASE + "perception:\n  gist: [lde_mn, lde_xx]\n")
+    choices = "'lde_mn', 'lde_ln', 'lde_rn', 'lde_mf', 'lde_lf', 'lde_rf' or 'lde_ir'"
+    assert lines == [f"{name}:5: perception.gist[1]: must be one of {choices} (got 'lde_xx')"]
+    name, lines = problems(tmp_path, BASE + "perception:\n  gist: 3\n")
+    assert lines == [f"{name}:5: perception.gist: must be one of {choices} (got 3)"]

@@ -202,7 +202,7 @@ class ACLAgent:
 
     def _learn_hindsight(self, obs, action: int, info) -> None:
         attended = np.asarray(obs["attended"])
-        if attended.any():
+        if np.asarray(obs["action_mask"])[N_LDES:].any():  # a choice, not the forced gist
             self._trace.append((self._key(attended), attended.copy()))
         if not info.get("motor_step"):
             return
@@ -215,13 +215,13 @@ class ACLAgent:
 
     def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray) -> float:
         """max over the options allowed in attended set ``att`` of its current Q."""
-        fused = product_of_beliefs(beliefs[att])
+        fused = self._fused(beliefs, att)
         allowed = np.ones(self.n_options, dtype=bool)
         allowed[:N_LDES] = ~att
         return float(np.max(np.where(allowed, self.values(att, fused), -np.inf)))
 
     def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int) -> None:
-        fused = product_of_beliefs(beliefs[att])
+        fused = self._fused(beliefs, att)
         targets: dict[int, float] = {}
         if self.motor == "product":
             targets[N_LDES] = -self.penalty * float(int(np.argmax(fused)) != teacher)
@@ -236,7 +236,7 @@ class ACLAgent:
 
     def _learn_td(self, obs, action: int, reward, next_obs, terminated, info) -> None:
         attended = np.asarray(obs["attended"])
-        if not attended.any():
+        if not np.asarray(obs["action_mask"])[N_LDES:].any():
             return  # the forced gist: no choice was made
         fused = self._fused(obs["observation"], attended)
         option = self._option_of(action)
@@ -247,7 +247,7 @@ class ACLAgent:
             n_att = np.asarray(next_obs["attended"])
             n_fused = self._fused(next_obs["observation"], n_att)
             n_allowed = self._allowed(np.asarray(next_obs["action_mask"]))
-            if not n_att.any():  # the next decision starts with the forced gist
+            if not n_allowed[N_LDES:].any():  # the next state is within the forced gist
                 n_allowed = np.ones(self.n_options, dtype=bool)
                 n_allowed[:N_LDES] = ~n_att.astype(bool)
             v = np.where(n_allowed, self.values(n_att, n_fused), -np.inf).max()
