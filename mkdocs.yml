@@ -32,6 +32,7 @@ nav:
       - 2. Author a scenario: tutorials/scenario.md
       - 3. Plug your own agent: tutorials/own-agent.md
       - 4. Reproduce the paper: tutorials/reproduce.md
+      - 6. Train with Stable-Baselines3: tutorials/sb3.md
   - Reference:
       - The environment: reference/env.md
       - Agents and training: reference/agents.md

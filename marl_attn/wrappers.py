@@ -1,23 +1,23 @@
 """One agent of the parallel env as a Gymnasium env, for single-agent libraries.
 
-:class:`SingleAgentEnv` shows one agent id of a PettingZoo ``ParallelEnv`` (``marl_attn.
-parallel_env(...)``) as a ``gymnasium.Env``: the agent's observation and action spaces, its
-reward, the env's termination and truncation, and the env's info. The other live agents are
-played by given policies; every env step, each is asked for its action first.
+``SingleAgentEnv`` shows one agent id of a PettingZoo ``ParallelEnv``
+(``marl_attn.parallel_env(...)``) as a ``gymnasium.Env``: the agent's observation and action
+spaces, its reward, the env's termination and truncation, and the env's info. The other live
+agents are played by given policies; every env step, each is asked for its action first.
 
 - **Policies of the others** (``policies``): {agent id: policy}, a policy being an object of
-  the agent protocol (:mod:`marl_attn.agents.protocol`; its ``act(observation, info)`` is
+  the agent protocol (``marl_attn.agents.protocol``; its ``act(observation, info)`` is
   called, ``info`` being its info of the previous step, None after a reset) or a callable
   ``f(observation, info) -> action``. A live agent without one gets the project's Bayesian
-  agent (:func:`~marl_attn.agents.factory.default_agents` for the env's scenario, seeded
+  agent (``marl_attn.agents.factory.default_agents`` for the env's scenario, seeded
   ``seed``), untrained: pass trained ones (a ``Runner``'s ``agents``) for an ACL worth
   training. With ``learn_others=True`` their ``learn`` is called after every step (as the
   training runner does; a plain callable learns nothing); by default they are frozen, so the
   view is a stationary env.
 - **The ACL's action mask.** The mask is in the observation (``action_mask``), in the info
-  (``info["action_mask"]``) and from :meth:`SingleAgentEnv.action_masks` (the method
+  (``info["action_mask"]``) and from ``SingleAgentEnv.action_masks`` (the method
   sb3-contrib's ``MaskablePPO`` calls). A masked action is not an error: it is replaced by
-  the allowed action it stands for (:func:`allowed_acl_action`): at the start of a decision
+  the allowed action it stands for (``allowed_acl_action``): at the start of a decision
   the gist's consultation (the only allowed action), else (a second look at an LDE already
   consulted in this decision: it tells nothing new) the motor action that the product of the
   consulted beliefs prefers. The step's reward is then the env's plus ``invalid_penalty``
@@ -33,7 +33,7 @@ played by given policies; every env step, each is asked for its action first.
   policies of the others, the same seed and actions give the same trajectory.
 
 The wrapper knows PettingZoo and Gymnasium only: no single-agent library, no simulator.
-:class:`ModelAgent` goes the other way: a trained single-agent model (anything with
+``ModelAgent`` goes the other way: a trained single-agent model (anything with
 ``predict(observation, deterministic=...)``, as Stable-Baselines3's) as an agent of the
 protocol, so the project's evaluation and training runner can play it.
 """
@@ -44,6 +44,7 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from pettingzoo import ParallelEnv
 
 from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
 from marl_attn.spaces import AGENTS
@@ -84,7 +85,7 @@ def _as_policy(agent: str, policy):
 
 
 class SingleAgentEnv(gym.Env):
-    """``agent`` of the parallel env ``env`` as a Gymnasium env (see the module docstring).
+    """One agent of a parallel env as a Gymnasium env (see the module docstring).
 
     Args:
         env: a PettingZoo ParallelEnv (``marl_attn.parallel_env(...)``) in which ``agent`` is
@@ -102,7 +103,7 @@ class SingleAgentEnv(gym.Env):
 
     def __init__(
         self,
-        env,
+        env: ParallelEnv,
         agent: str,
         policies: dict | None = None,
         learn_others: bool = False,
@@ -164,6 +165,11 @@ class SingleAgentEnv(gym.Env):
 
     # -- the Gymnasium API ---------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset the env (``seed``, ``options`` go to it); the learner's observation and info.
+
+        The info is the env's, with ``forced_steps`` (steps the wrapper took: the first
+        decision's gist) and, for the ACL, ``action_mask`` (booleans).
+        """
         super().reset(seed=seed)
         obs, infos = self.env.reset(seed=seed, options=options)
         if self.agent not in self.env.agents:
@@ -179,6 +185,12 @@ class SingleAgentEnv(gym.Env):
         return self._obs, self._with_mask(info)
 
     def step(self, action):
+        """One step of the learner (and of every other live agent).
+
+        Returns the Gymnasium 5-tuple. The info is the env's of the learner's own step, with
+        ``invalid_action``, ``executed_action``, ``forced_steps`` (steps the wrapper took
+        after it) and, for the ACL, ``action_mask`` (booleans) of the observation returned.
+        """
         if self._all_obs is None:
             raise RuntimeError("step() before reset(): call reset() first")
         reward, terminated, truncated, info = self._env_step(action)
@@ -257,7 +269,7 @@ class ModelAgent:
 
     ``model`` is anything with ``predict(observation, deterministic=...) -> (action, state)``
     (a Stable-Baselines3 algorithm, say). For the ACL a masked action is replaced as
-    :class:`SingleAgentEnv` does (:func:`allowed_acl_action`), so that the model plays in the
+    ``SingleAgentEnv`` does (``allowed_acl_action``), so that the model plays in the
     parallel env as it was trained. ``learn`` does nothing (the model learns through its
     library); ``save`` and ``load`` use the model's.
     """

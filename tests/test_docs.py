@@ -249,7 +249,7 @@ def test_tutorial_runs(page, page_runs):
 
 def test_there_are_tutorials_with_code():
     names = {p.stem for p in TUTORIALS}
-    assert {"quickstart", "scenario", "own-agent", "reproduce"} <= names, names
+    assert {"quickstart", "scenario", "own-agent", "reproduce", "sb3"} <= names, names
     for page in TUTORIALS:
         if page.stem != "index":
             assert _runs_code(page), f"{page}: no block runs"
