@@ -57,11 +57,17 @@ def allowed_acl_action(action, observation) -> int:
 
     An allowed action is itself. A masked one: when no motor action is allowed (a decision's
     forced first look, the gist), the first allowed action; else the motor action (7-11)
-    preferred by the product of the beliefs consulted so far (uniform when none).
+    preferred by the product of the beliefs consulted so far (uniform when none). An action
+    outside ``Discrete(12)`` is a ValueError.
     """
     mask = np.asarray(observation["action_mask"])
-    a = int(action)
-    if 0 <= a < len(mask) and mask[a]:
+    try:
+        a = int(action)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a != action or not 0 <= a < len(mask):
+        raise ValueError(f"acl: action {action!r} is not in Discrete({len(mask)})")
+    if mask[a]:
         return a
     if not mask[N_LDES:].any():
         return int(np.flatnonzero(mask)[0])

@@ -118,6 +118,9 @@ def test_a_masked_action_runs_as_the_product_of_the_consulted_beliefs():
     assert reward == pytest.approx(-0.5) and info["forced_steps"] == 0
     assert obs["attended"].tolist() == [1, 0, 0, 0, 0, 0, 1]
     assert env.action_masks().tolist() == [0, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1, 1]
+    for bad in (12, -1, 2.5, "3"):  # outside the action space: an error, not a remap
+        with pytest.raises(ValueError, match=r"acl: action .* is not in Discrete\(12\)"):
+            env.step(bad)
     env.close()
 
 
