@@ -120,6 +120,15 @@ class Track(_Model):
         return self
 
 
+class StartJitter(_Model):
+    """Half-widths of uniform random changes to the start pose, drawn at every reset from the
+    episode's seed (all 0: every episode starts at the same pose)."""
+
+    arc_length: float = Field(0.0, ge=0.0, le=2.0, description="[m] along the road")
+    lateral: float = Field(0.0, ge=0.0, le=0.03, description="[m] across the lane")
+    heading: float = Field(0.0, ge=0.0, le=0.5, description="[rad] from the road's direction")
+
+
 class Start(_Model):
     """The robot's start pose: on a lane's centre, heading along the road."""
 
@@ -127,6 +136,10 @@ class Start(_Model):
     lane: int = Field(0, ge=0, description="0 is the right lane in the driving direction")
     heading: float = Field(
         0.0, ge=-math.pi, le=math.pi, description="[rad] added to the road's direction"
+    )
+    jitter: StartJitter = Field(
+        default_factory=StartJitter,
+        description="random changes of the start pose per episode (evaluation episodes differ)",
     )
 
 

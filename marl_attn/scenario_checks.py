@@ -260,7 +260,6 @@ def _curve_problem(scenario, track, i: int, turns, inner: float) -> Problem:
 def _obstacles(scenario: Scenario, track: Track) -> list[Problem]:
     out: list[Problem] = []
     start = scenario.robot.start
-    robot = track.pose_at(start.arc_length, track.lane_offset(start.lane))[:2]
     placed: list[tuple[int, tuple[float, float]]] = []
     for i, ob in enumerate(scenario.obstacles):
         problem = _off_road(scenario, track, i)
@@ -268,6 +267,11 @@ def _obstacles(scenario: Scenario, track: Track) -> list[Problem]:
             out.append(problem)
             continue
         xy = track.pose_at(ob.arc_length, track.lane_offset(ob.lane) + ob.offset)[:2]
+        # the robot's start nearest the obstacle (with a jitter: anywhere on its stretch)
+        ahead = (ob.arc_length - start.arc_length + track.length / 2) % track.length
+        j = start.jitter.arc_length
+        shift = float(np.clip(ahead - track.length / 2, -j, j))
+        robot = track.pose_at(start.arc_length + shift, track.lane_offset(start.lane))[:2]
         out += _contacts(scenario, i, xy, robot, placed)
         placed.append((i, xy))
     return out
@@ -300,7 +304,9 @@ def _contacts(scenario: Scenario, i: int, xy, robot, placed) -> list[Problem]:
     ob = scenario.obstacles[i]
     limit = 2.0 * ROBOT_RADIUS + CONTACT_MARGIN
     out = []
-    others = [("the robot's start pose (robot.start)", robot)]
+    jittered = scenario.robot.start.jitter.arc_length > 0
+    where = "the stretch the robot may start on (robot.start and its jitter)"
+    others = [(where if jittered else "the robot's start pose (robot.start)", robot)]
     others += [(f"obstacles[{j}]", other) for j, other in placed]
     for label, other in others:
         d = math.dist(xy, other)

@@ -510,3 +510,15 @@ def test_a_gist_of_several_ldes_and_its_errors(tmp_path):
     assert lines == [f"{name}:5: perception.gist[1]: must be one of {choices} (got 'lde_xx')"]
     name, lines = problems(tmp_path, BASE + "perception:\n  gist: 3\n")
     assert lines == [f"{name}:5: perception.gist: must be one of {choices} (got 3)"]
+
+
+def test_an_obstacle_within_the_start_jitter_is_on_the_robot(tmp_path):
+    obstacle = "obstacles:\n  - {arc_length: 0.5, lane: 0}\n"
+    jitter = "robot:\n  start: {jitter: {arc_length: %s}}\n"
+    assert check(load(write(tmp_path, BASE + obstacle + jitter % 0.4), {})) == []
+    name, lines = problems(tmp_path, BASE + obstacle + jitter % 0.45)
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(
+        f"{name}:5: obstacles[0].arc_length: the obstacle sits on the stretch the robot may "
+        "start on (robot.start and its jitter): their centres are 0.052 m apart"
+    ), lines[0]

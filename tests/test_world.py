@@ -467,6 +467,30 @@ def test_start_truth(paper):
     assert not t.collision and t.collided_with == -1
 
 
+def test_start_jitter_moves_the_start_pose_within_its_bounds_per_seed():
+    jitter = {"robot.start.jitter.arc_length": 0.4, "robot.start.jitter.lateral": 0.02,
+              "robot.start.jitter.heading": 0.1}  # fmt: skip
+    w = World(make_scenario("paper", **jitter))
+    lw = w.scenario.track.lane_width
+    starts = []
+    for seed in range(12):
+        w.reset(seed)
+        t = w.truth
+        s = t.arc_length if t.arc_length < 1.0 else t.arc_length - w.track.length
+        assert -0.4 - 1e-6 <= s <= 0.4 + 1e-6, f"seed {seed}: start at arc {s:+.3f} m"
+        assert abs(t.lateral + lw / 2) <= 0.02 + 1e-6, f"seed {seed}: lateral {t.lateral:+.4f}"
+        assert abs(t.heading_error) <= 0.1 + 0.01, f"seed {seed}: heading {t.heading_error:+.3f}"
+        starts.append((s, t.lateral, t.heading_error))
+    assert len({round(a, 6) for a, _, _ in starts}) == 12, "every seed starts elsewhere"
+    spread = np.ptp(np.array(starts), axis=0)
+    assert spread[0] > 0.4 and spread[1] > 0.015 and spread[2] > 0.08, f"spread {spread}"
+    w.reset(3)
+    again = (w.truth.arc_length, w.truth.lateral)
+    w.reset(3)
+    assert (w.truth.arc_length, w.truth.lateral) == again, "the same seed, the same start"
+    w.close()
+
+
 HW = 0.11  # [m] half the road's width (two 0.11 m lanes)
 
 

@@ -78,7 +78,7 @@ class World:
         if seed is not None:
             self.rng = np.random.default_rng(seed)
             self.ir.rng = self.rng
-        self.pose = epuck.Pose(self._start.x, self._start.y, self._start.yaw)
+        self.pose = self._start_pose()
         epuck.set_pose(self.client, self.robot, self.pose)
         self._synced = True
         for j in (0, 1):
@@ -95,6 +95,17 @@ class World:
         self._proj = self.track.project(self.pose.x, self.pose.y)
         self._collision, self._collided_with = False, -1
         return self._observe()
+
+    def _start_pose(self) -> epuck.Pose:
+        """The scenario's start pose, moved by ``robot.start.jitter`` (drawn from ``rng``)."""
+        start = self.scenario.robot.start
+        j = start.jitter
+        if j.arc_length == 0.0 and j.lateral == 0.0 and j.heading == 0.0:
+            return epuck.Pose(self._start.x, self._start.y, self._start.yaw)
+        da, dl, dh = self.rng.uniform(-1.0, 1.0, 3) * (j.arc_length, j.lateral, j.heading)
+        lateral = self.track.lane_offset(start.lane) + dl
+        x, y, h = self.track.pose_at(start.arc_length + da, lateral)
+        return epuck.Pose(x, y, float(h + start.heading + dh))
 
     def step(self, motor_action: int) -> Sensing:
         """Hold motor action ``motor_action`` (0 fast, 1 left, 2 right, 3 medium, 4 slow)."""
