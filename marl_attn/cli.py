@@ -35,6 +35,11 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--quick", action="store_true", help="a short schedule (tests, tutorials)")
     t.add_argument("--resume", action="store_true", help="continue a stopped run in --out")
     t.add_argument("--no-progress", action="store_true", help="no progress bars")
+    t.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+        help="change a scenario field for this run (VALUE in YAML), e.g. --set "
+        "learner.acl.penalty=30 or --set 'perception.gist=[lde_mn, lde_ir]'; repeatable",
+    )  # fmt: skip
 
     e = sub.add_parser(
         "evaluate",
@@ -95,6 +100,24 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _overrides(items: list[str]) -> dict:
+    """``--set KEY=VALUE`` options as dotted scenario overrides (each value parsed as YAML)."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE like learner.acl.penalty=30")
+        try:
+            out[key] = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem", None) or "not YAML"
+            raise ValueError(f"--set {item!r}: the value is not valid YAML ({mark})") from None
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from marl_attn.scenario import ScenarioError
@@ -113,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                 resume=args.resume,
                 progress=not args.no_progress,
                 command="marl-attn " + " ".join(argv if argv is not None else sys.argv[1:]),
+                overrides=_overrides(args.overrides),
             )
             acl = summary.get("acl", {})
             print(

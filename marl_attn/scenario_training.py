@@ -86,6 +86,12 @@ class ACLHyper(_Hyper):
     epsilon_start: float | None = Field(None, ge=0, le=1, description="exploration at first")
     epsilon_end: float | None = Field(None, ge=0, le=1, description="exploration at the end")
     explore_decisions: int | None = Field(None, ge=1, description="decisions of the decay")
+    stop_prior: float | None = Field(
+        None, ge=0, le=1, description="a stop's value before evidence, x -penalty"
+    )
+    extra_sets: int | None = Field(
+        None, ge=0, le=64, description="hindsight: random attended sets scored per decision"
+    )
 
 
 class Learner(_Model):

@@ -89,6 +89,34 @@ def test_an_untrained_acl_does_not_already_stop_at_the_gist():
     assert before["A"] > 1.5, f"an untrained ACL should not already stop at the gist: {before}"
 
 
+def test_a_stop_prior_makes_a_new_acl_consult_everything_then_learn_to_stop_early():
+    rng = np.random.default_rng(1)
+    fresh = ACLAgent(stop_prior=0.5, seed=1)
+    fresh.greedy = True
+    before, acc = _run(fresh, 200, rng, learn=False, td=False)
+    assert before == {"A": 7.0, "B": 7.0}, f"a new ACL with a stop prior consults all: {before}"
+    assert acc == 1.0, "all seven beliefs give the right action"
+    agent = ACLAgent(stop_prior=0.5, explore_decisions=3000, seed=0)
+    _run(agent, 3000, rng, learn=True, td=False)
+    agent.greedy = True
+    after, acc = _run(agent, 1000, rng, learn=False, td=False)
+    assert after == {"A": 1.0, "B": 2.0} and acc == 1.0, f"after learning: {after}, {acc}"
+
+
+def test_extra_sets_score_attended_sets_the_acl_never_visited():
+    """Off-policy hindsight: without exploration the ACL visits few attended sets; with
+    ``extra_sets`` random supersets of the gist get targets too."""
+    seen = {}
+    for extra in (0, 8):
+        rng = np.random.default_rng(0)
+        agent = ACLAgent(extra_sets=extra, epsilon_start=0.0, epsilon_end=0.0, stop_prior=0.5,
+                         explore_decisions=100, seed=0)  # fmt: skip
+        _run(agent, 100, rng, learn=True, td=False)
+        seen[extra] = set(agent.contexts)
+    assert seen[0] < seen[8], "the extra sets add to the visited ones"
+    assert len(seen[0]) == 50 and len(seen[8]) == 64, {k: len(v) for k, v in seen.items()}
+
+
 def test_acl_save_load_restores_values(tmp_path):
     rng = np.random.default_rng(2)
     agent = ACLAgent(explore_decisions=500, seed=3)

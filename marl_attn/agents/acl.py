@@ -16,10 +16,16 @@ Learning (``mode``):
   every option, using all LDEs' beliefs of that step (``info["lde_beliefs"]``; only consulting
   costs, every LDE gives a belief every step): stop (or motor m) -> ``-penalty`` if its
   action differs from the all-7 product's action, else 0; consult i ->
-  ``cost_i + max over allowed options of Q(s + i)``.
+  ``cost_i + max over allowed options of Q(s + i)``. With ``extra_sets`` = k, k random
+  supersets of the decision's first attended set get the same targets too (off-policy: every
+  LDE's belief is known afterwards, so any attended set can be scored).
 - ``"td"`` (the paper's: from returns): Q-learning across mental transitions (a consultation:
   its cost + ``gamma_mental`` x max Q of the next mental state) and motor actions (the motor
   reward + ``gamma`` x max Q of the next decision's first state, 0 at a termination).
+
+Before any evidence an option's value is 0, a stop's (or motor option's) ``-stop_prior x
+penalty``: with ``stop_prior`` > 0 a new ACL consults much and learns where it may stop
+early (the paper's Fig. 5 moves that way).
 
 Exploration is epsilon-greedy over allowed options, epsilon falling linearly from
 ``epsilon_start`` to ``epsilon_end`` over ``explore_decisions`` decisions.
@@ -43,22 +49,24 @@ PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
 class _Context:
     """One attended set: a soft partition of the fused belief and a value per option."""
 
-    def __init__(self, n_options: int, k_max: int, sigma0: float, p0: float, q: float, r: float):
+    def __init__(self, prior: np.ndarray, k_max: int, sigma0: float, p0: float, q: float,
+                 r: float):  # fmt: skip
         self.mix = Mixture(N_MOTOR, k_max=k_max, sigma0=sigma0)
-        self.q = [KalmanCritic(k_max, gamma=0.0, p0=p0, q=q, r_var=r) for _ in range(n_options)]
+        self.prior = prior  # each option's value before any evidence
+        self.q = [KalmanCritic(k_max, gamma=0.0, p0=p0, q=q, r_var=r) for _ in prior]
 
     def values(self, f: np.ndarray) -> np.ndarray:
         if self.mix.n == 0:
-            return np.zeros(len(self.q))
+            return self.prior.copy()
         h = self.mix.responsibilities(f)
-        return np.array([c.value(h) for c in self.q])
+        return np.array([c.value(h) for c in self.q]) + self.prior
 
     def regress(self, f: np.ndarray, targets: dict[int, float]) -> None:
         _, d2 = self.mix.maybe_add(f)
         h = self.mix.responsibilities(f, self.mix.log_density(f, d2))
         self.mix.update(f, h)
         for o, y in targets.items():
-            self.q[o].regress(h, y)
+            self.q[o].regress(h, y - self.prior[o])
 
 
 class ACLAgent:
@@ -80,6 +88,8 @@ class ACLAgent:
         epsilon_start: float = 0.3,
         epsilon_end: float = 0.02,
         explore_decisions: int = 20000,
+        extra_sets: int = 0,
+        stop_prior: float = 0.0,
         seed: int | None = 0,
     ):
         if mode not in ("hindsight", "td") or motor not in ("product", "learned"):
@@ -104,6 +114,8 @@ class ACLAgent:
             epsilon_start=epsilon_start,
             epsilon_end=epsilon_end,
             explore_decisions=explore_decisions,
+            extra_sets=extra_sets,
+            stop_prior=stop_prior,
             seed=seed,
         )
         self.costs = np.asarray(costs, dtype=float)
@@ -128,12 +140,18 @@ class ACLAgent:
         t = min(1.0, self.decisions / max(1, cfg["explore_decisions"]))
         return cfg["epsilon_start"] + t * (cfg["epsilon_end"] - cfg["epsilon_start"])
 
+    def _prior(self) -> np.ndarray:
+        """Every option's value before any evidence."""
+        prior = np.zeros(self.n_options)
+        prior[N_LDES:] = -self.config["stop_prior"] * self.config["penalty"]
+        return prior
+
     def _context(self, key: int) -> _Context:
         ctx = self.contexts.get(key)
         if ctx is None:
             cfg = self.config
             ctx = _Context(
-                self.n_options, cfg["k_max"], cfg["sigma0"], cfg["p0"], cfg["q"], cfg["r_var"]
+                self._prior(), cfg["k_max"], cfg["sigma0"], cfg["p0"], cfg["q"], cfg["r_var"]
             )
             self.contexts[key] = ctx
         return ctx
@@ -184,14 +202,14 @@ class ACLAgent:
             return self._to_env(int(self.rng.choice(opts)), fused)
         key = self._key(attended)
         ctx = self.contexts.get(key)
-        values = ctx.values(fused) if ctx is not None else np.zeros(self.n_options)
+        values = ctx.values(fused) if ctx is not None else self._prior()
         values = np.where(allowed, values, -np.inf)
         return self._to_env(int(np.argmax(values)), fused)
 
     def values(self, attended, fused) -> np.ndarray:
         """Q of every option in an attended set at a fused belief (0 where unseen)."""
         ctx = self.contexts.get(self._key(attended))
-        return ctx.values(np.asarray(fused)) if ctx else np.zeros(self.n_options)
+        return ctx.values(np.asarray(fused)) if ctx else self._prior()
 
     # -- learning ------------------------------------------------------------------------
     def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
@@ -208,10 +226,27 @@ class ACLAgent:
             return
         beliefs = np.asarray(info["lde_beliefs"], dtype=float)
         teacher = int(np.argmax(product_of_beliefs(beliefs)))
-        for _, att in reversed(self._trace):
-            self._hindsight_targets(att.astype(bool), beliefs, teacher)
+        sets = [att.astype(bool) for _, att in self._trace]
+        if sets and self.config["extra_sets"] > 0:
+            sets += self._extra_sets(sets[0])
+            sets.sort(key=lambda a: -int(a.sum()))  # successors' values first
+        else:
+            sets.reverse()
+        for att in sets:
+            self._hindsight_targets(att, beliefs, teacher)
         self._trace.clear()
         self.decisions += 1
+
+    def _extra_sets(self, first: np.ndarray) -> list[np.ndarray]:
+        """``extra_sets`` random attended sets that extend ``first`` (the set at this
+        decision's first choice: the gist), each other LDE in with probability 1/2; every
+        LDE's belief is known in hindsight, so these get exact targets too (off-policy)."""
+        out = []
+        for _ in range(self.config["extra_sets"]):
+            att = first | (self.rng.random(N_LDES) < 0.5)
+            if not att.all():
+                out.append(att)
+        return out
 
     def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray) -> float:
         """max over the options allowed in attended set ``att`` of its current Q."""
