@@ -225,3 +225,69 @@ def test_errors_name_what_is_wrong():
         BayesianPartitionLearner(3, 5, sigma=0.1)
     with pytest.raises(ValueError, match="sigma0"):
         BayesianPartitionLearner(3, 5, sigma0=-1.0)
+
+
+# -- fast paths against their reference formulas ---------------------------------------------
+
+
+def _dense_update(mu, var, sp, x, h, floor):
+    """Mixture.update as first written: every component, whatever its responsibility."""
+    sp = sp + h
+    w = (h / sp)[:, None]
+    d = x - mu
+    var = np.maximum((1.0 - w) * (var + w * d * d), floor)
+    return mu + w * d, var, sp, np.log(var).sum(axis=1)
+
+
+@pytest.mark.parametrize("sigma0", [0.02, 0.001])  # 0.001: new variances below the floor
+def test_sparse_mixture_update_equals_the_dense_formulas(sigma0):
+    rng = np.random.default_rng(0)
+    m = Mixture(3, k_max=60, sigma0=sigma0)
+    for t in range(400):
+        x = rng.random(3)
+        added, d2 = m.maybe_add(x)
+        if t % 9 == 0 and m.n < m.k_max:
+            m.add(rng.random(3), sigma0 * 0.5)  # a component that this update may not touch
+            d2 = m.mahalanobis2(x)
+        h = m.responsibilities(x, m.log_density(x, d2))
+        n = m.n
+        want = _dense_update(m.mu[:n], m.var[:n], m.sp[:n], x, h, m.var_floor)
+        m.update(x, h)
+        for got, ref in zip((m.mu[:n], m.var[:n], m.sp[:n], m.logdet[:n]), want, strict=True):
+            assert np.array_equal(got, ref)
+
+
+def _reference_log_belief(lr, x):
+    """Eq. (9) in log space with (n, A) logs and exps, as first written."""
+    n = lr.mix.n
+    logd = lr.mix.log_density(lr._x(x))
+    W = lr.W[:n]
+    m = logd[:, None] + np.log(W) - np.log(W.sum(axis=0))
+    top = m.max(axis=0)
+    lb = lr.log_prior() + top + np.log(np.exp(m - top).sum(axis=0))
+    return lb - np.logaddexp.reduce(lb)
+
+
+def test_belief_equals_the_log_space_formula_and_keeps_ties():
+    rng = np.random.default_rng(1)
+    lr = BayesianPartitionLearner(4, 5, seed=0, k_max=300, sigma0=0.05)
+    for t in range(1500):
+        x = rng.random(4)
+        lr.imitate(x, int(rng.choice([0, 2, 4])))  # actions 1 and 3 keep the same evidence
+        if t % 50 == 0:
+            for p in rng.random((5, 4)):
+                b = lr.belief(p)
+                assert b[1] == b[3]
+                assert np.allclose(np.log(b), _reference_log_belief(lr, p), rtol=0, atol=1e-9)
+                assert lr.belief_expertness(p) == (pytest.approx(b, abs=0), lr.expertness(p))
+
+
+def test_subnormal_features_count_as_zero_in_the_critic():
+    rng = np.random.default_rng(2)
+    a, b = KalmanCritic(16, gamma=0.9), KalmanCritic(16, gamma=0.9)
+    for _ in range(100):
+        phi, nxt = rng.random(16), rng.random(16)
+        phi[::3] = nxt[::3] = 1e-310  # subnormal: responsibilities far from every component
+        clean, clean_nxt = (np.where(v < 1e-300, 0.0, v) for v in (phi, nxt))
+        assert a.td(phi, -0.5, nxt) == b.td(clean, -0.5, clean_nxt)
+    assert np.array_equal(a.P, b.P) and np.array_equal(a.w, b.w)

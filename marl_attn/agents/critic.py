@@ -11,11 +11,17 @@ and S its variance. The same filter, with H = phi(x) and z a target, is a Kalman
 update they reduce to for a scalar observation (about 5 times faster at 64 features; the
 tests check it against filterpy to 1e-10). ``mode="diagonal"`` keeps only the diagonal of P,
 for many features (O(n) a step instead of O(n^2)).
+
+Features below the smallest normal double (about 2.2e-308; responsibilities far from every
+component underflow there) count as 0 in the full filter: a subnormal number costs a
+multiplication about a hundred times more, and the full step makes n of them per feature.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+_TINY = np.finfo(np.float64).tiny  # the smallest normal double
 
 
 class KalmanCritic:
@@ -44,6 +50,7 @@ class KalmanCritic:
         self.P = np.eye(n_features) * p0 if mode == "full" else np.full(n_features, p0)
         self._kf = None
         self._steps = 0
+        self._outer = None  # (n, n) buffer of the full filter's rank-one update
         if backend == "filterpy":
             from filterpy.kalman import KalmanFilter
 
@@ -83,13 +90,16 @@ class KalmanCritic:
             return float(kf.y[0, 0]), float(kf.S[0, 0])
         if self.mode == "full":
             P = self.P
-            P.flat[:: self.n + 1] += self.q  # predict: P + q I (F = I)
+            P.reshape(-1)[:: self.n + 1] += self.q  # predict: P + q I (F = I)
+            h[np.abs(h) < _TINY] = 0.0  # no subnormal features (see the module docstring)
             y = z - h @ self.w
             ph = P @ h
             s = float(h @ ph) + self.r_var
             k = ph / s
             self.w += k * y
-            P -= np.outer(k, ph)
+            if self._outer is None:
+                self._outer = np.empty((self.n, self.n))
+            P -= np.einsum("i,j->ij", k, ph, out=self._outer)  # np.outer(k, ph), faster
             self._steps += 1
             if self._steps % 64 == 0:  # keep P symmetric against round-off
                 P += P.T
@@ -130,7 +140,7 @@ class KalmanCritic:
 
     def set_state(self, st: dict[str, np.ndarray]) -> None:
         self.w[:] = st["w"]
-        self.P = np.array(st["P"], dtype=float)
+        self.P = np.array(st["P"], dtype=float, order="C")  # C order: see _step
         self._steps = int(st["steps"][0]) if "steps" in st else 0
         if self._kf is not None:
             self._kf.x = self.w.reshape(-1, 1).copy()

@@ -139,36 +139,51 @@ class BayesianPartitionLearner:
         x = np.asarray(x, dtype=np.float64).reshape(-1)
         if x.shape != (self.dim,):
             raise ValueError(f"input must have {self.dim} values, got shape {x.shape}")
-        if not np.isfinite(x).all():
+        # A finite sum has finite terms (the full test only if the sum overflows or is not).
+        if not math.isfinite(x.sum()) and not np.isfinite(x).all():
             raise ValueError(f"input has NaN or infinite values: {x.tolist()}")
         return x
 
     def log_prior(self) -> np.ndarray:
-        if self.p.prior == "uniform":
-            lp = np.zeros(self.n_actions)
-        else:
-            power = 1.0 if self.p.prior == "evidence" else self.p.prior_power
-            lp = power * np.log(self.N + 1.0)
+        lp = self._log_prior_unnormalised()
         return lp - _logsumexp(lp)
 
     def _log_belief(self, logd: np.ndarray) -> np.ndarray:
         n = self.mix.n
-        lp = self.log_prior()
         if n == 0:
-            return lp
+            return self.log_prior()
+        # log sum_j P(X|M_j) P(M_j|a_i) = top + log(sum_j exp(logd_j - top) W[j, i] / sum_j
+        # W[j, i]): two sums over W instead of (n, A) logs and exps. ``top`` and the prior's
+        # normaliser are the same for every action and cancel in the normalisation. The
+        # largest term of each sum is at least eps_w / sum_j W[j, i]: no sum underflows.
+        # einsum, not a matrix product: BLAS rounds the columns differently, and actions with
+        # the same evidence must keep exactly the same belief (argmax ties).
         W = self.W[:n]
-        log_assoc = np.log(W) - np.log(W.sum(axis=0))  # log P(M_j | a_i)
-        m = logd[:, None] + log_assoc
-        top = m.max(axis=0)
-        loglik = top + np.log(np.exp(m - top).sum(axis=0))  # log sum_j P(X|M_j) P(M_j|a_i)
-        lb = lp + loglik
+        e = np.exp(logd - logd.max())
+        like = np.einsum("ji,j->i", W, e) / np.einsum("ji->i", W)
+        lb = self._log_prior_unnormalised() + np.log(like)
         return lb - _logsumexp(lb)
+
+    def _log_prior_unnormalised(self) -> np.ndarray:
+        if self.p.prior == "uniform":
+            return np.zeros(self.n_actions)
+        power = 1.0 if self.p.prior == "evidence" else self.p.prior_power
+        return power * np.log(self.N + 1.0)
 
     def belief(self, x) -> np.ndarray:
         """P(a | x) over the actions (eq. 9), a distribution for any finite input."""
         x = self._x(x)
         logd = self.mix.log_density(x) if self.mix.n else np.zeros(0)
         return np.exp(self._log_belief(logd))
+
+    def belief_expertness(self, x) -> tuple[np.ndarray, float]:
+        """(belief(x), expertness(x)), sharing the densities of x."""
+        x = self._x(x)
+        if not self.mix.n:
+            return np.exp(self._log_belief(np.zeros(0))), 0.0
+        logd = self.mix.log_density(x)
+        belief = np.exp(self._log_belief(logd))
+        return belief, self._expertness(self.mix.responsibilities(x, logd))
 
     def act(self, x, greedy: bool = False, mask=None) -> int:
         """An action: greedy argmax of the belief, or explored (temperature or epsilon)."""
@@ -206,8 +221,9 @@ class BayesianPartitionLearner:
     def expertness(self, x) -> float:
         """E(x) = sum_j h_j(x) * n_j / (n_j + n0) * exp(rbar_j / r_scale), in [0, 1)."""
         h = self.responsibilities(x)
-        if not len(h):
-            return 0.0
+        return self._expertness(h) if len(h) else 0.0
+
+    def _expertness(self, h: np.ndarray) -> float:
         n = self.mix.n
         visits = self.mix.sp[:n]
         rbar = np.minimum(self.rsum[:n] / np.maximum(visits, 1e-12), 0.0)
@@ -222,17 +238,18 @@ class BayesianPartitionLearner:
         another action also starts a component (``split``): the partition grows finer where
         the action changes, which is what action-based partitioning is for.
         """
-        added, d2 = self.mix.maybe_add(x)
-        if (
-            not added
-            and a is not None
-            and self.p.split
-            and self.mix.n < self.mix.k_max
-            and int(np.argmax(self._log_belief(self.mix.log_density(x, d2)))) != a
-        ):
-            added, d2 = self.mix.add(x, self.p.sigma0 * self.p.split_scale), np.append(d2, 0.0)
-        h = self.mix.responsibilities(x, self.mix.log_density(x, d2))
-        self.mix.update(x, h)
+        mix = self.mix
+        added, d2 = mix.maybe_add(x)
+        logd = None
+        if not added and a is not None and self.p.split and mix.n < mix.k_max:
+            logd = mix.log_density(x, d2)
+            if int(np.argmax(self._log_belief(logd))) != a:
+                mix.add(x, self.p.sigma0 * self.p.split_scale)
+                d2, logd = np.append(d2, 0.0), None
+        if logd is None:
+            logd = mix.log_density(x, d2)
+        h = mix.responsibilities(x, logd)
+        mix.update(x, h)
         return h
 
     def _associate(self, h: np.ndarray, a: int, u: float, eta: float | None = None) -> None:
@@ -272,8 +289,9 @@ class BayesianPartitionLearner:
     def _shrink(self, h: np.ndarray, against: np.ndarray, eta: float | None = None) -> None:
         n = len(h)
         eta = self.eta if eta is None else eta
-        g = np.clip(eta * h[:, None] * against[None, :], 0.0, 1.0)
-        self.W[:n] = np.maximum(self.W[:n] * (1.0 - g), self.p.eps_w)
+        g = (eta * h)[None, :] * against[:, None]  # (A, n): fewer, longer rows than (n, A)
+        np.minimum(np.maximum(g, 0.0, out=g), 1.0, out=g)  # np.clip(g, 0, 1)
+        self.W[:n] = np.maximum(self.W[:n] * (1.0 - g.T), self.p.eps_w)
 
     def update(
         self,

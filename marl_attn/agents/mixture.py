@@ -8,7 +8,9 @@ All per-component work is vectorised over the used slots.
   ``sigma0**2``), while there is room; at the cap the nearest components absorb it.
 - Update (exact weighted form): with h_j the responsibility and w_j = h_j / sp_j after
   sp_j += h_j, d = x - mu_j: mu_j += w_j d and var_j = (1 - w_j)(var_j + w_j d**2), floored at
-  ``var_floor``. This keeps every variance positive for any w_j in [0, 1].
+  ``var_floor``. This keeps every variance positive for any w_j in [0, 1]. A component with
+  h_j = 0 is left as it is (only its age grows), which is what the formulas give it; most
+  responsibilities are exactly 0 far from a component, so only the others are computed.
 - Pruning (optional): components older than ``prune_age`` updates with a soft mass below
   ``prune_mass`` are dropped, never below ``prune_keep`` components; the caller is told which
   slots moved so that parallel arrays (association, critic) stay aligned.
@@ -52,13 +54,16 @@ class Mixture:
         self.n = 0
         self.created = 0  # components ever created
         self.pruned = 0
+        self._low_var = sigma0**2 < var_floor  # some used variance may lie below the floor
 
     # -- densities -----------------------------------------------------------------------
     def mahalanobis2(self, x: np.ndarray) -> np.ndarray:
         """(n,) squared Mahalanobis distances of x to the used components."""
         n = self.n
         d = x - self.mu[:n]
-        return (d * d / self.var[:n]).sum(axis=1)
+        d *= d
+        d /= self.var[:n]
+        return d.sum(axis=1)
 
     def log_density(self, x: np.ndarray, d2: np.ndarray | None = None) -> np.ndarray:
         """(n,) log N(x; mu_j, diag var_j) of the used components."""
@@ -91,6 +96,7 @@ class Mixture:
         j = self.n
         self.mu[j] = x
         self.var[j] = (self.sigma0 if sigma is None else sigma) ** 2
+        self._low_var |= self.var[j, 0] < self.var_floor
         self.logdet[j] = np.log(self.var[j]).sum()
         self.sp[j] = 1.0
         self.age[j] = 0.0
@@ -101,15 +107,23 @@ class Mixture:
     def update(self, x: np.ndarray, h: np.ndarray) -> None:
         """Move every used component towards x by its responsibility (exact weighted form)."""
         n = self.n
-        self.sp[:n] += h
         self.age[:n] += 1.0
-        w = (h / self.sp[:n])[:, None]
-        d = x - self.mu[:n]
-        self.mu[:n] += w * d
-        var = (1.0 - w) * (self.var[:n] + w * d * d)
+        rows = np.flatnonzero(h)
+        if self._low_var or 4 * len(rows) > n:
+            rows = slice(0, n)  # every component (and the floor applies to every variance)
+            self._low_var = False
+        hr = h[rows]
+        sp = self.sp[rows] + hr
+        self.sp[rows] = sp
+        w = (hr / sp)[:, None]
+        mu = self.mu[rows]
+        d = x - mu
+        mu += w * d
+        self.mu[rows] = mu
+        var = (1.0 - w) * (self.var[rows] + w * d * d)
         np.maximum(var, self.var_floor, out=var)
-        self.var[:n] = var
-        self.logdet[:n] = np.log(var).sum(axis=1)
+        self.var[rows] = var
+        self.logdet[rows] = np.log(var).sum(axis=1)
 
     def prune(self, age: float, mass: float, keep: int) -> np.ndarray | None:
         """Drop old light components (never below ``keep``); returns the new order of the old
@@ -149,3 +163,4 @@ class Mixture:
         self.age[:] = st["age"]
         self.n, self.created, self.pruned = (int(v) for v in st["counts"])
         self.logdet[:] = np.log(self.var).sum(axis=1)
+        self._low_var = bool((self.var[: self.n] < self.var_floor).any())
