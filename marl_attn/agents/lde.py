@@ -61,10 +61,10 @@ class LDEAgent:
         return cls(dim, seed=seed, **overrides)
 
     def act(self, observation, info=None) -> dict:
-        lr = self.learner
+        belief, expertness = self.learner.belief_expertness(observation)
         return {
-            "belief": lr.belief(observation).astype(np.float32),
-            "expertness": np.array([lr.expertness(observation)], dtype=np.float32),
+            "belief": belief.astype(np.float32),
+            "expertness": np.array([expertness], dtype=np.float32),
         }
 
     def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
