@@ -83,9 +83,12 @@ class CameraModel:
         self.pixel_grid = self.all_pixels.reshape(h, w)
         self.region_id = self._regions().ravel()
         self.region_sizes = np.bincount(self.region_id, minlength=6).astype(float)
-        self._region_base = self.region_id * N_CLASSES
-        self._inv_sizes = 1.0 / self.region_sizes[:, None]
-        assert STATE_CLASSES == tuple(range(len(STATE_CLASSES)))  # sliced, not indexed
+        # bincount keys region * N_CLASSES + class, in uint8 (6 * 6 keys): the key array is
+        # one uint8 addition; the state classes' counts are picked by one index array.
+        assert 6 * N_CLASSES <= 256 and STATE_CLASSES == tuple(range(len(STATE_CLASSES)))
+        self._region_base = (self.region_id * N_CLASSES).astype(np.uint8)
+        self._state_keys = (np.arange(6)[:, None] * N_CLASSES + np.arange(4)).ravel()
+        self._state_inv = np.repeat(1.0 / self.region_sizes, len(STATE_CLASSES))
 
     def _regions(self) -> np.ndarray:
         w, h = self.width, self.height
@@ -104,7 +107,7 @@ class CameraModel:
     def region_fractions(self, classes: np.ndarray) -> np.ndarray:
         """(6, 4) fractions of road, line, obstacle, grass per region (MN, LN, RN, MF, LF, RF)."""
         counts = np.bincount(self._region_base + classes.ravel(), minlength=6 * N_CLASSES)
-        return counts.reshape(6, N_CLASSES)[:, : len(STATE_CLASSES)] * self._inv_sizes
+        return (counts[self._state_keys] * self._state_inv).reshape(6, len(STATE_CLASSES))
 
 
 class AnalyticRenderer:
@@ -122,15 +125,27 @@ class AnalyticRenderer:
         self._limits = (nx - 1.0, ny - 1.0)
         # The ground points' bounding box in the robot frame: if its four corners fall in the
         # raster, so does every point (the raster is a rectangle), and no per-pixel check is
-        # needed.
+        # needed. Quicker and enough almost always: the disc around the robot that holds
+        # every ground point (its radius plus a cell of slack for rounding).
         lo, hi = self._g.min(0), self._g.max(0)
         self._corners = [(lo[0], lo[1]), (lo[0], hi[1]), (hi[0], lo[1]), (hi[0], hi[1])]
+        self._radius = float(np.hypot(self._g[:, 0], self._g[:, 1]).max()) + 1.0
         miss = np.flatnonzero(~model.ground_ok)
         self._miss = miss if len(miss) else None
+        # Per pixel, as (H, W) images: the rays' x and y and the ground hit's ray parameter.
+        # A box is tested on the image rectangle of its corners: views, no index arrays.
+        shape = (model.height, model.width)
+        self._rx = np.ascontiguousarray(model.rays[:, 0].reshape(shape))
+        self._ry = np.ascontiguousarray(model.rays[:, 1].reshape(shape))
+        self._ground_t = model.ground_t.reshape(shape)
+        self._all = (slice(0, model.height), slice(0, model.width))
         self._z_slabs: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _hull_inside(self, c: float, s: float, off: tuple[float, float]) -> bool:
         nx1, ny1 = self._limits
+        r = self._radius
+        if r <= off[0] < nx1 - r and r <= off[1] < ny1 - r:
+            return True
         for gx, gy in self._corners:
             u = gx * c - gy * s + off[0]
             v = gx * s + gy * c + off[1]
@@ -164,21 +179,23 @@ class AnalyticRenderer:
             classes = self.track.classify_cells(*self.track.cells_scaled(u, v))
         if self._miss is not None:
             classes[self._miss] = SKY
+        image = classes.reshape(m.height, m.width)
         lens = None
         for b in boxes:
             r = m.reach + 1.5 * b.half_size
             if (b.x - x) ** 2 + (b.y - y) ** 2 > r * r:
                 continue
-            pix = self._candidates(x, y, c, s, b)
-            if pix is None:
+            win = self._candidates(x, y, c, s, b)
+            if win is None:
                 continue
             if lens is None:
                 lens = m.lens_world(x, y, yaw)
-            classes[self._box_hits(lens, c, s, b, pix)] = OBSTACLE
-        return classes.reshape(m.height, m.width)
+            image[win][self._box_hits(lens, c, s, b, win)] = OBSTACLE
+        return image
 
-    def _candidates(self, x: float, y: float, c: float, s: float, b: Box) -> np.ndarray | None:
-        """Pixels that may see the box: its corners' image rectangle (all, if it is at the lens)."""
+    def _candidates(self, x: float, y: float, c: float, s: float, b: Box) -> tuple | None:
+        """(rows, cols) slices of the pixels that may see the box: its corners' image rectangle
+        (the whole image, if it is at the lens)."""
         m = self.model
         h = b.half_size
         cb, sb = math.cos(b.yaw), math.sin(b.yaw)
@@ -201,22 +218,22 @@ class AnalyticRenderer:
         if behind == 8:
             return None  # wholly behind the lens
         if behind:
-            return m.all_pixels
+            return self._all
         c0, c1 = max(0, int(min(cols)) - 1), min(m.width - 1, int(max(cols)) + 1)
         r0, r1 = max(0, int(min(rows)) - 1), min(m.height - 1, int(max(rows)) + 1)
         if c0 > c1 or r0 > r1:
             return None
-        return m.pixel_grid[r0 : r1 + 1, c0 : c1 + 1].ravel()
+        return slice(r0, r1 + 1), slice(c0, c1 + 1)
 
-    def _box_hits(self, lens: tuple, c: float, s: float, b: Box, pix: np.ndarray) -> np.ndarray:
-        """Those of ``pix`` whose ray meets the box before the ground (slab method)."""
+    def _box_hits(self, lens: tuple, c: float, s: float, b: Box, win: tuple) -> np.ndarray:
+        """Which pixels of the window ``win`` see the box before the ground (slab method)."""
         m = self.model
-        rays = m.rays[pix]
+        rx, ry = self._rx[win], self._ry[win]
         # Rays and lens in the box's frame: the rays turn by the robot's yaw less the box's.
         rel = math.atan2(s, c) - b.yaw
         cr, sr = math.cos(rel), math.sin(rel)
-        dx = cr * rays[:, 0] - sr * rays[:, 1]
-        dy = sr * rays[:, 0] + cr * rays[:, 1]
+        dx = cr * rx - sr * ry
+        dy = sr * rx + cr * ry
         cb, sb = math.cos(b.yaw), math.sin(b.yaw)
         lx, ly = lens[0] - b.x, lens[1] - b.y
         ox, oy = cb * lx + sb * ly, -sb * lx + cb * ly
@@ -226,19 +243,19 @@ class AnalyticRenderer:
             inv = 1.0 / dx
             t1 = (-h - ox) * inv
             t2 = (h - ox) * inv
-            tmin = np.maximum(np.minimum(t1, t2), tz0[pix])
-            tmax = np.minimum(np.maximum(t1, t2), tz1[pix])
+            tmin = np.maximum(np.minimum(t1, t2), tz0[win])
+            tmax = np.minimum(np.maximum(t1, t2), tz1[win])
             inv = 1.0 / dy
             t1 = (-h - oy) * inv
             t2 = (h - oy) * inv
             np.maximum(tmin, np.minimum(t1, t2), out=tmin)
             np.minimum(tmax, np.maximum(t1, t2), out=tmax)
         np.maximum(tmin, m.near, out=tmin)
-        hit = (tmax >= tmin) & (tmin <= m.far) & (tmin < m.ground_t[pix])
-        return pix[hit]
+        return (tmax >= tmin) & (tmin <= m.far) & (tmin < self._ground_t[win])
 
     def _z_slab(self, height: float) -> tuple[np.ndarray, np.ndarray]:
-        """Per pixel, the ray's parameter interval between z = 0 and z = height (cached)."""
+        """Per pixel (an (H, W) image), the ray's parameter interval between z = 0 and
+        z = height (cached)."""
         slab = self._z_slabs.get(height)
         if slab is None:
             m = self.model
@@ -250,7 +267,8 @@ class AnalyticRenderer:
             inside = 0.0 <= m.mount[2] <= height
             lo = np.where(flat, -np.inf if inside else np.inf, np.minimum(t1, t2))
             hi = np.where(flat, np.inf if inside else -np.inf, np.maximum(t1, t2))
-            slab = self._z_slabs[height] = (lo, hi)
+            shape = (m.height, m.width)
+            slab = self._z_slabs[height] = (lo.reshape(shape), hi.reshape(shape))
         return slab
 
 

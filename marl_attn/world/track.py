@@ -234,6 +234,8 @@ class Track:
             self._flat = self._raster.ravel()
             self._flat_inside = self._inside.ravel()
             self._ny, self._nx = self._raster.shape
+            self._origin = np.array(self._bounds[:2])
+            self._limit = np.array([self._nx, self._ny], dtype=np.uintp)
 
     @property
     def raster_flat(self) -> np.ndarray:
@@ -288,6 +290,12 @@ class Track:
 
     def inside_fraction(self, xy: np.ndarray) -> float:
         """Fraction of the (N, 2) points that lie within the road boundary."""
+        self._ensure_raster()
+        # The cells of :meth:`cells`, both coordinates at once; all in the raster is the rule.
+        cr = ((xy - self._origin) * (1.0 / self.spec.resolution)).astype(np.intp)
+        if (cr.view(np.uintp) < self._limit).all():
+            inside = self._flat_inside[cr[:, 1] * self._nx + cr[:, 0]]
+            return float(np.count_nonzero(inside)) / len(cr)
         flat, ok = self.cells(xy)
         inside = self._flat_inside[flat]
         if ok is not None:

@@ -114,9 +114,8 @@ class World:
         self._check_open()
         if wheels is not None:
             self.wheels = (float(wheels[0]), float(wheels[1]))
-        moved = [o.advance(self.track, duration) for o in self.obstacles]
-        for o, oid, m in zip(self.obstacles, self.obstacle_ids, moved, strict=True):
-            if m:
+        for o, oid in zip(self.obstacles, self.obstacle_ids, strict=True):
+            if o.advance(self.track, duration):
                 scene.place_obstacle(self.client, oid, o.x, o.y, o.yaw)
         if self.dynamic:
             n = max(1, round(duration / self.scenario.physics.time_step))
@@ -204,8 +203,8 @@ class World:
         x, y, yaw = self.pose.x, self.pose.y, self.pose.yaw
         tr = self.track
         prev = self._proj
+        v, w = epuck.body_velocity(self.wheels)
         # Start the local search where the robot should be now: fewer samples to walk.
-        v = epuck.WHEEL_RADIUS * (self.wheels[0] + self.wheels[1]) / 2.0
         ahead = int(v * self.dt * math.cos(prev.heading - yaw) / tr.step) if self.steps else 0
         proj = tr.project(x, y, hint=prev.index + ahead)
         ds = (proj.arc_length - prev.arc_length + tr.length / 2) % tr.length - tr.length / 2
@@ -225,36 +224,36 @@ class World:
         lane = -1 if abs(proj.lateral) > hw else (0 if proj.lateral < 0 else 1)
         gap, side, bearing, idx = math.inf, "none", 0.0, -1
         if dists:
-            idx = min(range(len(dists)), key=dists.__getitem__)
+            idx = dists.index(min(dists))
             o = self.obstacles[idx]
             gap = dists[idx] - 2 * epuck.BODY_RADIUS
             bearing = _wrap(math.atan2(o.y - y, o.x - x) - yaw)
             side = _side(bearing)
-        v, w = epuck.body_velocity(self.wheels)
+        # Positional, in the order of the fields (keywords cost a step about half a microsecond).
         self.truth = GroundTruth(
-            x=x,
-            y=y,
-            yaw=yaw,
-            speed=v,
-            turn_rate=w,
-            wheels=self.wheels,
-            footprint_on_road=on_road,
-            collision=self._collision,
-            collided_with=self._collided_with,
-            arc_length=float(proj.arc_length),
-            lateral=float(proj.lateral),
-            lane=lane,
-            heading_error=_wrap(yaw - proj.heading),
-            curvature=proj.curvature,
-            curvature_ahead=tr.curvature_ahead(proj.arc_length, LOOKAHEAD),
-            laps=self._progress / tr.length,
-            nearest_obstacle_gap=gap,
-            nearest_obstacle_side=side,
-            nearest_obstacle_bearing=bearing,
-            nearest_obstacle_index=idx,
-            obstacles=tuple((o.arc_length, o.lateral, o.speed) for o in self.obstacles),
-            steps=self.steps,
-            time=self.time,
+            x,
+            y,
+            yaw,
+            v,  # speed
+            w,  # turn_rate
+            self.wheels,
+            on_road,  # footprint_on_road
+            self._collision,
+            self._collided_with,
+            float(proj.arc_length),
+            float(proj.lateral),
+            lane,
+            _wrap(yaw - proj.heading),  # heading_error
+            proj.curvature,
+            tr.curvature_ahead(proj.arc_length, LOOKAHEAD),
+            self._progress / tr.length,  # laps
+            gap,  # nearest_obstacle_gap
+            side,  # nearest_obstacle_side
+            bearing,  # nearest_obstacle_bearing
+            idx,  # nearest_obstacle_index
+            tuple([(o.arc_length, o.lateral, o.speed) for o in self.obstacles]),
+            self.steps,
+            self.time,
         )
 
     # -- lifetime ----------------------------------------------------------------------
@@ -288,10 +287,13 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+_AHEAD, _BEHIND = math.radians(20), math.radians(110)
+
+
 def _side(bearing: float) -> str:
     """left / ahead / right / behind from a bearing in the robot frame."""
-    if abs(bearing) <= math.radians(20):
+    if abs(bearing) <= _AHEAD:
         return "ahead"
-    if abs(bearing) >= math.radians(110):
+    if abs(bearing) >= _BEHIND:
         return "behind"
     return "left" if bearing > 0 else "right"
