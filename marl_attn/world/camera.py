@@ -27,6 +27,7 @@ from marl_attn.world.palette import N_CLASSES, OBSTACLE, SKY, STATE_CLASSES, cla
 from marl_attn.world.track import Track
 
 REGIONS = ("MN", "LN", "RN", "MF", "LF", "RF")
+_SQRT2 = math.sqrt(2.0)
 PIXEL_SHIFT = (1.0, 1.0)  # [NDC * size] the half-pixel correction of TinyRenderer's sampling
 
 
@@ -139,6 +140,8 @@ class AnalyticRenderer:
         self._ry = np.ascontiguousarray(model.rays[:, 1].reshape(shape))
         self._ground_t = model.ground_t.reshape(shape)
         self._all = (slice(0, model.height), slice(0, model.width))
+        ax, up = model.axis.tolist(), model.up.tolist()  # plain floats: quicker scalar maths
+        self._frame = (ax[0], ax[2], up[0], up[2], float(model.near))
         self._z_slabs: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _hull_inside(self, c: float, s: float, off: tuple[float, float]) -> bool:
@@ -198,23 +201,30 @@ class AnalyticRenderer:
         (the whole image, if it is at the lens)."""
         m = self.model
         h = b.half_size
+        mx, my, mz = m._mount
+        ax0, ax2, up0, up2, near = self._frame
+        qz0, qz1 = -mz, b.height - mz
+        # No corner is farther forward than the centre plus h * sqrt(2): if even that is
+        # behind the near plane (with a margin for rounding), so are all eight corners.
+        if ax0 >= 0.0:
+            qx_max = c * (b.x - x) + s * (b.y - y) - mx + h * _SQRT2
+            if qx_max * ax0 + max(qz0 * ax2, qz1 * ax2) < near - 1e-9:
+                return None
         cb, sb = math.cos(b.yaw), math.sin(b.yaw)
-        mx, my, mz = m.mount
-        ax0, ax2 = m.axis[0], m.axis[2]
-        up0, up2 = m.up[0], m.up[2]
+        fx, fy, half_w, half_h = m._fx, m._fy, m.width / 2, m.height / 2
         cols, rows, behind = [], [], 0
         for ex, ey in ((h, h), (h, -h), (-h, h), (-h, -h)):
             wx = b.x + ex * cb - ey * sb - x
             wy = b.y + ex * sb + ey * cb - y
             qx = c * wx + s * wy - mx  # corner relative to the lens, robot frame
             qy = -s * wx + c * wy - my
-            for qz in (-mz, b.height - mz):
+            for qz in (qz0, qz1):
                 depth = qx * ax0 + qz * ax2
-                if depth <= m.near:
+                if depth <= near:
                     behind += 1
                     continue
-                cols.append(-qy / depth * m._fx + m.width / 2)
-                rows.append(-(qx * up0 + qz * up2) / depth * m._fy + m.height / 2)
+                cols.append(-qy / depth * fx + half_w)
+                rows.append(-(qx * up0 + qz * up2) / depth * fy + half_h)
         if behind == 8:
             return None  # wholly behind the lens
         if behind:

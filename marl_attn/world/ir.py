@@ -90,6 +90,7 @@ class IRSensors:
         self._local = SENSORS[:, :2]
         self._dirs = np.stack([np.cos(rad), np.sin(rad)], axis=1)
         self._idle = lookup(np.full(8, np.inf))
+        self._ray_from, self._ray_to = np.full((8, 3), SENSOR_Z), np.full((8, 3), SENSOR_Z)
         self._idle_sigma = self._idle[0] * self._idle[1]
 
     def read(self, x: float, y: float, yaw: float, cast: bool = True) -> np.ndarray:
@@ -99,10 +100,10 @@ class IRSensors:
             rot = np.array([[c, -s], [s, c]])
             start = self._local @ rot.T + (x, y)
             end = start + RANGE * (self._dirs @ rot.T)
-            z = np.full((8, 1), SENSOR_Z)
-            hits = self.client.rayTestBatch(
-                np.hstack([start, z]).tolist(), np.hstack([end, z]).tolist()
-            )
+            ray_from, ray_to = self._ray_from, self._ray_to  # z is the sensors' height
+            ray_from[:, :2] = start
+            ray_to[:, :2] = end
+            hits = self.client.rayTestBatch(ray_from.tolist(), ray_to.tolist())
             dist = np.full(8, np.inf)
             for i, h in enumerate(hits):
                 body = h[0]
@@ -120,7 +121,10 @@ class IRSensors:
             value, frac = self._idle
             if self.noise:
                 # 67.19 +- 3.3: no clipping can bite (0 and 4095 are over 20 sigma away).
-                return value + self.rng.standard_normal(8) * self._idle_sigma
+                out = self.rng.standard_normal(8)
+                out *= self._idle_sigma
+                out += value
+                return out
             return value.copy()
         if self.noise:
             value = value + self.rng.standard_normal(8) * frac * value

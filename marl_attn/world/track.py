@@ -108,7 +108,7 @@ class Track:
         self._rows = np.column_stack(
             [self.points, self.tangents, self.s, self.headings, self.curvature]
         ).tolist()
-        self._curv_cum = np.r_[0.0, np.cumsum(np.r_[self.curvature, self.curvature])]
+        self._curv_cum = np.r_[0.0, np.cumsum(np.r_[self.curvature, self.curvature])].tolist()
         self._tree = cKDTree(self.points)
         m = spec.margin + self.half_width
         lo = self.points.min(0) - m
@@ -147,15 +147,18 @@ class Track:
             rows = self._rows
             n = len(rows)
             i = hint % n
-            d = _d2(rows[i], x, y)
+            px, py = rows[i][0] - x, rows[i][1] - y  # squared distances inline (no calls)
+            d = px * px + py * py
             for step in (1, -1):
                 j = (i + step) % n
-                dj = _d2(rows[j], x, y)
+                px, py = rows[j][0] - x, rows[j][1] - y
+                dj = px * px + py * py
                 if dj < d:
                     for _ in range(400):
                         i, d = j, dj
                         j = (i + step) % n
-                        dj = _d2(rows[j], x, y)
+                        px, py = rows[j][0] - x, rows[j][1] - y
+                        dj = px * px + py * py
                         if dj >= d:
                             break
                     break
@@ -194,7 +197,7 @@ class Track:
         i0 = int(arc_length / self.step) % n
         k = min(n, max(1, int(distance / self.step)))
         c = self._curv_cum  # cumulative sums over two laps: any window is one difference
-        return float((c[i0 + k] - c[i0]) / k)
+        return (c[i0 + k] - c[i0]) / k
 
     @property
     def min_radius(self) -> float:
@@ -236,6 +239,7 @@ class Track:
             self._ny, self._nx = self._raster.shape
             self._origin = np.array(self._bounds[:2])
             self._limit = np.array([self._nx, self._ny], dtype=np.uintp)
+            self._flat_of = np.array([1, self._nx], dtype=np.intp)  # (col, row) -> flat index
 
     @property
     def raster_flat(self) -> np.ndarray:
@@ -294,18 +298,13 @@ class Track:
         # The cells of :meth:`cells`, both coordinates at once; all in the raster is the rule.
         cr = ((xy - self._origin) * (1.0 / self.spec.resolution)).astype(np.intp)
         if (cr.view(np.uintp) < self._limit).all():
-            inside = self._flat_inside[cr[:, 1] * self._nx + cr[:, 0]]
+            inside = self._flat_inside[cr @ self._flat_of]
             return float(np.count_nonzero(inside)) / len(cr)
         flat, ok = self.cells(xy)
         inside = self._flat_inside[flat]
         if ok is not None:
             inside &= ok
         return float(np.count_nonzero(inside)) / len(flat)
-
-
-def _d2(row: list[float], x: float, y: float) -> float:
-    dx, dy = x - row[0], y - row[1]
-    return dx * dx + dy * dy
 
 
 @lru_cache(maxsize=8)

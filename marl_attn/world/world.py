@@ -117,26 +117,29 @@ class World:
         for o, oid in zip(self.obstacles, self.obstacle_ids, strict=True):
             if o.advance(self.track, duration):
                 scene.place_obstacle(self.client, oid, o.x, o.y, o.yaw)
+        dists = None
         if self.dynamic:
             n = max(1, round(duration / self.scenario.physics.time_step))
             self._collision, self._collided_with = self._step_dynamic(n)
         else:
-            self._collision, self._collided_with = self._step_kinematic(duration)
+            self._collision, self._collided_with, dists = self._step_kinematic(duration)
         self.steps += 1
         self.time += duration
-        return self._observe()
+        return self._observe(dists)
 
-    def _step_kinematic(self, duration: float) -> tuple[bool, int]:
+    def _step_kinematic(self, duration: float) -> tuple[bool, int, list[float] | None]:
+        """(collision, obstacle index, centre distances at the new pose or None)."""
         new = epuck.integrate(self.pose, self.wheels, duration)
-        hit = self._contact(new)
+        dists = [math.hypot(o.x - new.x, o.y - new.y) for o in self.obstacles]
+        hit = self._contact(new, dists)
         if hit < 0:
             self.pose = new  # the engine's copy is set lazily, by sync(), when it is needed
             self._synced = False
-        else:
-            # Blocked: a robot cannot drive through another; it stays where it was.
-            self._synced = False
-            self.sync()
-        return hit >= 0, hit
+            return False, -1, dists
+        # Blocked: a robot cannot drive through another; it stays where it was.
+        self._synced = False
+        self.sync()
+        return True, hit, None
 
     def sync(self) -> None:
         """Put the engine's robot at the kinematic pose (rays, rendering and contacts need it)."""
@@ -158,14 +161,11 @@ class World:
         self.pose = epuck.get_pose(c, self.robot)
         return hit >= 0, hit
 
-    def _contact(self, pose: epuck.Pose) -> int:
-        """Index of an obstacle the robot touches at ``pose``, or -1 (engine contact test)."""
+    def _contact(self, pose: epuck.Pose, dists: list[float]) -> int:
+        """Index of an obstacle the robot touches at ``pose``, or -1 (engine contact test);
+        ``dists``: the obstacles' centre distances from ``pose``."""
         reach = 2 * epuck.BODY_RADIUS + CONTACT_MARGIN
-        near = [
-            i
-            for i, o in enumerate(self.obstacles)
-            if math.hypot(o.x - pose.x, o.y - pose.y) < reach
-        ]
+        near = [i for i, d in enumerate(dists) if d < reach]
         if not near:
             return -1
         epuck.set_pose(self.client, self.robot, pose)
@@ -178,14 +178,16 @@ class World:
         return -1
 
     # -- sensing -----------------------------------------------------------------------
-    def _observe(self) -> Sensing:
+    def _observe(self, dists: list[float] | None = None) -> Sensing:
+        """Sense at the current pose; ``dists``: the obstacles' centre distances, if known."""
         x, y, yaw = self.pose.x, self.pose.y, self.pose.yaw
         boxes = self.obstacles  # each has x, y, yaw, half_size, height
         if isinstance(self.renderer, PyBulletRenderer):
             self.sync()
         classes = self.renderer.render(x, y, yaw, boxes)
         # A ray cannot reach a body farther than its range: cast only when one is that close.
-        dists = [math.hypot(o.x - x, o.y - y) for o in self.obstacles]
+        if dists is None:
+            dists = [math.hypot(o.x - x, o.y - y) for o in self.obstacles]
         cast = bool(dists) and min(dists) < _IR_REACH
         if cast:
             self.sync()
