@@ -123,6 +123,8 @@ class AnalyticRenderer:
         self._gy = np.ascontiguousarray(self._g[:, 1])
         ny, nx = track.raster.shape
         self._nx = nx
+        self._raster_flat = track.raster_flat
+        self._origin = track.bounds[:2]
         self._limits = (nx - 1.0, ny - 1.0)
         # The ground points' bounding box in the robot frame: if its four corners fall in the
         # raster, so does every point (the raster is a rectangle), and no per-pixel check is
@@ -146,9 +148,6 @@ class AnalyticRenderer:
 
     def _hull_inside(self, c: float, s: float, off: tuple[float, float]) -> bool:
         nx1, ny1 = self._limits
-        r = self._radius
-        if r <= off[0] < nx1 - r and r <= off[1] < ny1 - r:
-            return True
         for gx, gy in self._corners:
             u = gx * c - gy * s + off[0]
             v = gx * s + gy * c + off[1]
@@ -164,7 +163,7 @@ class AnalyticRenderer:
         m = self.model
         c, s = math.cos(yaw), math.sin(yaw)
         # Ground hits straight into raster units: one rotation, one shift.
-        x0, y0, _, _ = self.track.bounds
+        x0, y0 = self._origin
         off = ((x - x0) * self._inv, (y - y0) * self._inv)
         gx, gy = self._gx, self._gy
         u = gx * c
@@ -173,11 +172,13 @@ class AnalyticRenderer:
         v = gx * s
         v += gy * c
         v += off[1]
-        if self._hull_inside(c, s, off):
+        r, (nx1, ny1) = self._radius, self._limits
+        inside = r <= off[0] < nx1 - r and r <= off[1] < ny1 - r
+        if inside or self._hull_inside(c, s, off):
             flat = v.astype(np.intp)
             flat *= self._nx
             flat += u.astype(np.intp)
-            classes = self.track.raster_flat[flat]
+            classes = self._raster_flat[flat]
         else:
             classes = self.track.classify_cells(*self.track.cells_scaled(u, v))
         if self._miss is not None:
