@@ -291,3 +291,22 @@ def test_subnormal_features_count_as_zero_in_the_critic():
         clean, clean_nxt = (np.where(v < 1e-300, 0.0, v) for v in (phi, nxt))
         assert a.td(phi, -0.5, nxt) == b.td(clean, -0.5, clean_nxt)
     assert np.array_equal(a.P, b.P) and np.array_equal(a.w, b.w)
+
+
+def test_full_critic_step_equals_the_numpy_formulas():
+    """The in-place BLAS rank-one update against P -= outer(k, P h) written out in numpy."""
+    rng = np.random.default_rng(3)
+    fast = KalmanCritic(40, gamma=0.9)
+    w, P = np.zeros(40), np.eye(40) * fast.p0
+    for t in range(1, 301):
+        h, r = rng.random(40) * (rng.random(40) < 0.3), -float(rng.random())
+        fast.td(h, r, None)
+        P += fast.q * np.eye(40)
+        ph = P @ h
+        k = ph / (h @ ph + fast.r_var)
+        w += k * (r - h @ w)
+        P -= np.outer(k, ph)
+        if t % 64 == 0:
+            P = 0.5 * (P + P.T)
+    assert np.allclose(fast.P, P, rtol=1e-12, atol=1e-15)
+    assert np.allclose(fast.w, w, rtol=1e-12, atol=1e-15)
