@@ -672,3 +672,33 @@ def test_reset_with_a_seed_replays_the_run(paper):
     assert all(np.array_equal(a[0], b[0]) and a[1] == b[1] for a, b in zip(*runs, strict=True)), (
         "reset(seed) did not replay the same IR readings and truth"
     )
+
+
+def test_every_ground_truth_field_holds_what_its_name_says(paper):
+    """The world builds GroundTruth positionally (for speed): each field checked by name."""
+    from marl_attn.world.world import LOOKAHEAD
+
+    paper.reset()
+    for a in (FAST, LEFT, FAST, RIGHT, MEDIUM):
+        paper.step(a)
+    t, tr, pose = paper.truth, paper.track, paper.pose
+    proj = tr.project(t.x, t.y)
+    dists = [math.hypot(o.x - t.x, o.y - t.y) for o in paper.obstacles]
+    near = int(np.argmin(dists))
+    assert (t.x, t.y, t.yaw) == (pose.x, pose.y, pose.yaw)
+    assert (t.speed, t.turn_rate) == epuck.body_velocity(paper.wheels) == (
+        R * sum(paper.actions[MEDIUM]) / 2, 0.0)  # fmt: skip
+    assert t.wheels == paper.wheels == paper.actions[MEDIUM]
+    assert t.footprint_on_road == 1.0 and (t.collision, t.collided_with) == (False, -1)
+    assert (t.arc_length, t.lateral) == pytest.approx((proj.arc_length, proj.lateral))
+    assert t.lane == 0 and t.lateral < 0
+    assert t.heading_error == pytest.approx(wrap(t.yaw - proj.heading))
+    assert t.curvature == proj.curvature
+    assert t.curvature_ahead == tr.curvature_ahead(t.arc_length, LOOKAHEAD)
+    assert 0.0 < t.laps < 0.1
+    assert t.nearest_obstacle_index == near
+    assert t.nearest_obstacle_gap == pytest.approx(dists[near] - TOUCH)
+    assert t.nearest_obstacle_side in ("left", "ahead", "right", "behind")
+    assert isinstance(t.nearest_obstacle_bearing, float)
+    assert t.obstacles == tuple((o.arc_length, o.lateral, o.speed) for o in paper.obstacles)
+    assert (t.steps, t.time) == (5, pytest.approx(5 * paper.dt))

@@ -139,7 +139,8 @@ class BayesianPartitionLearner:
         x = np.asarray(x, dtype=np.float64).reshape(-1)
         if x.shape != (self.dim,):
             raise ValueError(f"input must have {self.dim} values, got shape {x.shape}")
-        # A finite sum has finite terms (the full test only if the sum overflows or is not).
+        # A finite sum means finite terms; only a non-finite one (a bad term, or an overflow)
+        # needs the term-by-term test.
         if not math.isfinite(x.sum()) and not np.isfinite(x).all():
             raise ValueError(f"input has NaN or infinite values: {x.tolist()}")
         return x
