@@ -11,11 +11,18 @@ and S its variance. The same filter, with H = phi(x) and z a target, is a Kalman
 update they reduce to for a scalar observation (about 5 times faster at 64 features; the
 tests check it against filterpy to 1e-10). ``mode="diagonal"`` keeps only the diagonal of P,
 for many features (O(n) a step instead of O(n^2)).
+
+Features below the smallest normal double (about 2.2e-308; responsibilities far from every
+component underflow there) count as 0 in the full filter: a subnormal number costs a
+multiplication about a hundred times more, and the full step makes n of them per feature.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.blas import dgemm
+
+_TINY = np.finfo(np.float64).tiny  # the smallest normal double
 
 
 class KalmanCritic:
@@ -83,13 +90,17 @@ class KalmanCritic:
             return float(kf.y[0, 0]), float(kf.S[0, 0])
         if self.mode == "full":
             P = self.P
-            P.flat[:: self.n + 1] += self.q  # predict: P + q I (F = I)
+            P.reshape(-1)[:: self.n + 1] += self.q  # predict: P + q I (F = I)
+            h[np.abs(h) < _TINY] = 0.0  # no subnormal features (see the module docstring)
             y = z - h @ self.w
             ph = P @ h
             s = float(h @ ph) + self.r_var
             k = ph / s
             self.w += k * y
-            P -= np.outer(k, ph)
+            # P -= np.outer(k, ph) in place, as a BLAS product with one inner term added to P
+            # (P.T is P in Fortran order): each entry is P - round(k_i ph_j), as numpy's (the
+            # tests compare), without the (n, n) temporary and in a third of the time.
+            P = self.P = dgemm(-1.0, ph[:, None], k[None, :], beta=1.0, c=P.T, overwrite_c=1).T
             self._steps += 1
             if self._steps % 64 == 0:  # keep P symmetric against round-off
                 P += P.T
@@ -130,7 +141,7 @@ class KalmanCritic:
 
     def set_state(self, st: dict[str, np.ndarray]) -> None:
         self.w[:] = st["w"]
-        self.P = np.array(st["P"], dtype=float)
+        self.P = np.array(st["P"], dtype=float, order="C")  # C order: see _step
         self._steps = int(st["steps"][0]) if "steps" in st else 0
         if self._kf is not None:
             self._kf.x = self.w.reshape(-1, 1).copy()
