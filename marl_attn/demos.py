@@ -9,7 +9,8 @@ advisor's choices: with the same scenario and seeds the drive is the same, step 
 
 File layout (``S`` steps over ``E`` episodes; episode ``e`` has steps
 ``step_starts[e] .. step_starts[e + 1]`` and observations ``obs_starts[e] .. obs_starts[e + 1]``,
-one more than its steps: the reset's, then one after every step):
+one more than its steps: the reset's, then one after every step; ``meta`` also notes the
+``advisor``'s name, the env's ``advisor_noise`` and each episode's end):
 
 | entry | dtype, shape | |
 |---|---|---|
@@ -26,14 +27,12 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
-import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from marl_attn.npz_files import meta_of, read_npz, write_npz_atomic
 
 FORMAT = "marl_attn.demo"
 VERSION = 1
@@ -78,9 +77,10 @@ def record_demo(env, path, episodes: int = 1, seed: int = 0, max_steps: int | No
         "seeds": [seed + k for k in range(episodes)],
         "agents": rec.agents,
         "advisor": getattr(env.advisor, "name", type(env.advisor).__name__),
+        "advisor_noise": env.advisor_noise,
         "ends": rec.ends,
     }
-    return _write_atomic(Path(path), rec.arrays(meta))
+    return write_npz_atomic(path, rec.arrays(meta))
 
 
 def _neutral_actions(env) -> dict:
@@ -151,22 +151,6 @@ class _Recorder:
         return out
 
 
-def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> Path:
-    """Write ``arrays`` as an .npz at ``path`` via a temporary file and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 # -- reading ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Demo:
@@ -191,6 +175,14 @@ class Demo:
         """The seed each episode was reset with."""
         return list(self.meta["seeds"])
 
+    @property
+    def advisor_noise(self) -> float:
+        """The env's perturbation rate while recording (the scenario's if not noted)."""
+        noise = self.meta.get("advisor_noise")
+        if noise is None:
+            noise = self.meta["scenario"].get("phases", {}).get("advisor_noise", 0.0)
+        return float(noise)
+
     def episode_steps(self, e: int) -> slice:
         """The steps of episode ``e``."""
         return slice(int(self.step_starts[e]), int(self.step_starts[e + 1]))
@@ -199,15 +191,7 @@ class Demo:
 def load_demo(path) -> Demo:
     """Read and check a demo file; any problem is a :class:`DemoError` naming the file."""
     path = Path(path)
-    if not path.is_file():
-        raise DemoError(f"{path}: no such demo file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            entries = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as err:
-        raise DemoError(
-            f"{path}: not a readable demo file (truncated or not an .npz archive: {err})"
-        ) from None
+    entries = read_npz(path, "demo file", DemoError)
     meta = _meta(path, entries)
     return _demo(path, meta, entries)
 
@@ -215,10 +199,7 @@ def load_demo(path) -> Demo:
 def _meta(path: Path, entries: dict) -> dict:
     if "meta" not in entries:
         raise DemoError(f"{path}: not a demo file (no 'meta' entry); record one with record_demo")
-    try:
-        meta = json.loads(str(entries["meta"][()]))
-    except (ValueError, TypeError):
-        raise DemoError(f"{path}: not a demo file ('meta' is not JSON)") from None
+    meta = meta_of(entries, path, "demo file", DemoError)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise DemoError(f"{path}: not a demo file (format is not {FORMAT!r})")
     if meta.get("version") != VERSION:
@@ -272,14 +253,18 @@ class DemoAdvisor:
     the world runs the scenario the demo was recorded on. Reset the env with the recorded
     seeds (``demo_advisor.seeds``) and the drive is the recorded one; with ``tolerance``
     [m] (None: no check) every step checks the robot is where the recording says it was.
+    ``ignore``: top-level scenario sections left out of the scenario check (say
+    ``("episode", "learner")``: when an episode ends and how agents learn do not move the
+    robot; the training runner replays a demo so).
     """
 
     name = "demo"
 
-    def __init__(self, path, tolerance: float | None = 1e-6):
+    def __init__(self, path, tolerance: float | None = 1e-6, ignore: tuple[str, ...] = ()):
         self.demo = load_demo(path)
         self.path = self.demo.path
         self.tolerance = tolerance
+        self.ignore = tuple(ignore)
         self.episode = -1
         self.step = 0
         self.attached = False
@@ -296,12 +281,19 @@ class DemoAdvisor:
 
     def check_scenario(self, scenario) -> None:
         """A :class:`DemoError` naming both scenarios and what differs, unless ``scenario``
-        is the one the demo was recorded on (same hash of the full model dump)."""
+        is the one the demo was recorded on (same hash of the full model dump; the sections
+        in ``ignore`` may differ)."""
         meta = self.demo.meta
         if scenario_hash(scenario) == meta["scenario_hash"]:
             return
         recorded = meta["scenario"]
-        differ = _differences(recorded, scenario.model_dump(mode="json"))
+        current = json.loads(json.dumps(scenario.model_dump(mode="json")))
+        if self.ignore:
+            recorded = {k: v for k, v in recorded.items() if k not in self.ignore}
+            current = {k: v for k, v in current.items() if k not in self.ignore}
+            if recorded == current:
+                return
+        differ = _differences(recorded, current)
         raise DemoError(
             f"{self.path}: recorded on scenario {recorded.get('name')!r} "
             f"(hash {meta['scenario_hash'][:12]}), but the env runs {scenario.name!r} "
@@ -311,6 +303,16 @@ class DemoAdvisor:
     def reset(self) -> None:
         """Start the next recorded episode."""
         self.episode += 1
+        self.step = 0
+
+    def seek(self, episode: int) -> None:
+        """The next ``reset()`` starts recorded episode ``episode`` (0-based)."""
+        if not 0 <= episode < self.demo.episodes:
+            raise DemoError(
+                f"{self.path}: the recording has {self.demo.episodes} episode(s), not an "
+                f"episode {episode + 1}"
+            )
+        self.episode = episode - 1
         self.step = 0
 
     def __call__(self, truth, sensing=None) -> int:

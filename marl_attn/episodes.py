@@ -66,8 +66,10 @@ def _count(table: dict, situation: str, lde: str) -> None:
     row[lde] = row.get(lde, 0) + 1
 
 
-def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None) -> EpisodeStats:
-    """Play one episode; ``agents`` maps every live agent id to a policy."""
+def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None,
+                max_motor_steps: int | None = None) -> EpisodeStats:  # fmt: skip
+    """Play one episode; ``agents`` maps every live agent id to a policy. ``max_motor_steps``
+    cuts it after that many motor steps (``end`` is then ``"cut"``; None: the env ends it)."""
     options = {"phase": phase} if phase is not None else None
     obs, infos = env.reset(seed=seed, options=options)
     stats = EpisodeStats(phase=env.phase)
@@ -75,6 +77,9 @@ def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None) ->
     decision_situation = None
     first = 2 if env.scenario.perception.gist else 1  # the first free look of a decision
     while env.agents:
+        if max_motor_steps is not None and stats.motor_steps >= max_motor_steps:
+            stats.end = "cut"
+            break
         live = list(env.agents)
         actions = {a: agents[a].act(obs[a], prev[a]) for a in live}
         nobs, rewards, terms, truncs, infos = env.step(actions)

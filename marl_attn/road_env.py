@@ -178,7 +178,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self._obs_spaces = {a: _observation_space(a, fo_ir) for a in AGENTS}
         self._act_spaces = {a: action_space(a) for a in AGENTS}
         self._advisor = advisor
-        self.corrector = corrector
+        self._corrector = corrector
         self.correction_probability = 1.0  # the chance that the corrector is asked, a step
         self._seed = self.scenario.seed if seed is None else seed
         self._world = None
@@ -209,18 +209,38 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             from marl_attn.world.world import World
 
             self._world = World(self.scenario, seed=self._seed, gui=self.render_mode == "human")
-            for helper in (self._advisor, self.corrector):
-                if hasattr(helper, "attach"):
-                    helper.attach(self._world)  # e.g. the keyboard advisor needs the GUI
+            for helper in (self._advisor, self._corrector):
+                self._attach(helper)  # e.g. the keyboard advisor needs the GUI
         return self._world
 
     @property
     def advisor(self):
+        """The phase-1 driver (the scripted advisor unless one was given)."""
         if self._advisor is None:
             from marl_attn.advisors import ScriptedAdvisor
 
             self._advisor = ScriptedAdvisor.for_world(self.world)
         return self._advisor
+
+    @advisor.setter
+    def advisor(self, advisor) -> None:
+        """Another phase-1 driver (None: the scripted one), attached at once to a built world."""
+        self._advisor = advisor
+        self._attach(advisor)
+
+    @property
+    def corrector(self):
+        """The advisor that may step in in phases 2 and 3 (None: none)."""
+        return self._corrector
+
+    @corrector.setter
+    def corrector(self, corrector) -> None:
+        self._corrector = corrector
+        self._attach(corrector)
+
+    def _attach(self, helper) -> None:
+        if self._world is not None and hasattr(helper, "attach"):
+            helper.attach(self._world)
 
     # -- episode -----------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):

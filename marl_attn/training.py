@@ -8,7 +8,13 @@ Every episode appends one JSON line to ``RUN_DIR/metrics.jsonl``. Every
 gets every agent's file and the runner's state, written atomically (a new directory, then a
 rename). Each episode is seeded from the run's seed, its phase and its index, and every
 learner keeps its random stream in its file, so a run stopped and resumed (``resume=True``)
-writes the same metrics as one never stopped.
+writes the same metrics as one never stopped. While it runs, the runner holds the run
+directory's lock (:mod:`marl_attn.run_lock`): a second writer is refused.
+
+A recorded drive can replace the scripted advisor of phase 1 (``demo=``, a file of
+:func:`marl_attn.demos.record_demo`): phase 1 then replays its episodes, with their seeds and
+lengths. A corrector of one's own (``corrector=``, say a person at the keyboard) replaces the
+scheduled scripted one in phases 2 and 3, asked at every motor step.
 """
 
 from __future__ import annotations
@@ -20,11 +26,15 @@ import zlib
 from pathlib import Path
 
 from marl_attn.episodes import EpisodeStats, run_episode
+from marl_attn.run_lock import RunLock
 from marl_attn.task import LDES
 
 STATE = "state.json"
 METRICS = "metrics.jsonl"
 FORMAT = "marl_attn.run/1"
+#: Scenario sections a demo may differ in from the run it trains: they do not move the robot
+#: (the demo's episodes are replayed with their own lengths and perturbation rate).
+DEMO_MAY_DIFFER = ("episode", "learner", "phases")
 
 
 def episode_seed(seed: int, phase: int, episode: int) -> int:
@@ -54,7 +64,11 @@ class Runner:
     """Trains ``agents`` (all nine ids; missing ones get the Bayesian defaults) on a scenario."""
 
     def __init__(self, scenario, run_dir, seed: int = 0, agents: dict | None = None,
-                 quick: bool = False, progress=None):  # fmt: skip
+                 quick: bool = False, progress=None, demo=None, corrector=None,
+                 render_mode: str | None = None):  # fmt: skip
+        """``demo``: a demo file phase 1 replays (None: the scripted advisor drives);
+        ``corrector``: the corrector of phases 2 and 3 (None: the scenario's schedule);
+        ``render_mode``: the env's (``"human"``: the PyBullet GUI)."""
         from marl_attn.agents.factory import default_agents
         from marl_attn.road_env import RoadParallelEnv
 
@@ -63,8 +77,8 @@ class Runner:
         if quick:
             overrides["episode.max_motor_steps"] = scenario.phases.quick.max_motor_steps
         self.env = RoadParallelEnv(
-            scenario, phase=1, fusion=scenario.phases.phase2_fusion, seed=seed,
-            overrides=overrides,
+            scenario, phase=1, render_mode=render_mode, fusion=scenario.phases.phase2_fusion,
+            seed=seed, overrides=overrides,
         )  # fmt: skip
         self.scenario = self.env.scenario
         self.run_dir = Path(run_dir)
@@ -76,9 +90,36 @@ class Runner:
         self.progress = progress  # callable(phase, episode, total, stats) or None
         self.state = {"format": FORMAT, "phase": 1, "episode": 0, "metrics_lines": 0,
                       "phase2_last": None, "done": False, "seed": seed, "quick": quick}  # fmt: skip
+        self.corrector = corrector
+        self.demo = None
+        if demo is not None:
+            from marl_attn.demos import DemoAdvisor
+
+            self.demo = DemoAdvisor(demo, ignore=DEMO_MAY_DIFFER)
+            self.demo.check_scenario(self.scenario)
+            self.schedule.phase1 = self.demo.demo.episodes
+            self.state["demo"] = _demo_id(self.demo)
 
     # -- the curriculum ------------------------------------------------------------------
-    def run(self, resume: bool = False) -> dict:
+    def run(self, resume: bool = False, episodes: int | None = None,
+            pause_at: int | None = None) -> dict:  # fmt: skip
+        """Train to the end (``resume``: from the checkpoint in the run directory); or stop,
+        with a checkpoint, after ``episodes`` episodes or when phase ``pause_at`` begins.
+        Returns the runner's state."""
+        with RunLock(self.run_dir):
+            self._open(resume)
+            played = 0
+            while not self.state["done"]:
+                if pause_at is not None and self.state["phase"] >= pause_at:
+                    break
+                if episodes is not None and played >= episodes:
+                    break
+                played += self._next_episode()
+            if not self.state["done"]:
+                self.checkpoint()
+        return self.state
+
+    def _open(self, resume: bool) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if resume and (self.run_dir / "checkpoint" / STATE).exists():
             self._restore()
@@ -90,20 +131,21 @@ class Runner:
         else:
             (self.run_dir / METRICS).write_text("")
             (self.run_dir / "scenario.json").write_text(self.scenario.model_dump_json(indent=2))
-        while not self.state["done"]:
-            self._next_episode()
-        return self.state
 
-    def _next_episode(self) -> None:
+    def _next_episode(self) -> int:
+        """Play the next episode (1), or end the phase (0)."""
         st, sch = self.state, self.schedule
         phase, k = st["phase"], st["episode"]
         limit = {1: sch.phase1, 2: sch.phase2_max, 3: sch.phase3}[phase]
         if k >= limit or (phase == 2 and self._phase2_converged()):
             self._end_phase()
-            return
+            return 0
         self._schedule_corrections(phase, k, limit)
-        stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
-                            learn=True, phase=phase)  # fmt: skip
+        if phase == 1 and self.demo is not None:
+            stats = self._replay_demo(k)
+        else:
+            stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
+                                learn=True, phase=phase)  # fmt: skip
         self._record(stats, k)
         st["episode"] = k + 1
         if phase == 2:
@@ -115,9 +157,29 @@ class Runner:
             self.progress(phase, k + 1, limit, stats)
         if (k + 1) % sch.checkpoint_every == 0:
             self.checkpoint()
+        return 1
+
+    def _replay_demo(self, k: int) -> EpisodeStats:
+        """Phase-1 episode ``k``: the demo's episode ``k`` drives, with its seed, its length
+        and the perturbation rate it was recorded with."""
+        demo, env = self.demo, self.env
+        demo.seek(k)
+        saved = env.advisor_noise
+        env.advisor, env.advisor_noise = demo, demo.demo.advisor_noise
+        steps = demo.demo.episode_steps(k)
+        try:
+            return run_episode(env, self._live(1), demo.seeds[k], learn=True, phase=1,
+                               max_motor_steps=steps.stop - steps.start)  # fmt: skip
+        finally:
+            env.advisor, env.advisor_noise = None, saved
 
     def _schedule_corrections(self, phase: int, episode: int, limit: int) -> None:
-        """The scripted corrector in the phases that ask for it, less and less often."""
+        """The given corrector in phases 2 and 3, asked every motor step; else the scripted
+        corrector in the phases that ask for it, less and less often."""
+        if self.corrector is not None:
+            self.env.corrector = self.corrector if phase > 1 else None
+            self.env.correction_probability = 1.0
+            return
         cfg = self.scenario.phases.corrections
         on = (phase == 2 and cfg.phase2) or (phase == 3 and cfg.phase3)
         if not on:
@@ -190,6 +252,10 @@ class Runner:
                 f"{ck} was made with seed {state['seed']} quick={state['quick']}; resume "
                 f"with the same flags (got seed {self.seed} quick={self.quick})"
             )
+        was, now = state.get("demo") or {}, self.state.get("demo") or {}
+        if state["phase"] == 1 and was.get("sha256") != now.get("sha256"):
+            was = was.get("path", "no demo")
+            raise ValueError(f"{ck}: phase 1 of this run replays {was}; resume with the same demo")
         for agent, policy in self.agents.items():
             loaded = policy.load(ck / f"{agent}.npz")
             if loaded is not None and loaded is not policy:
@@ -201,6 +267,13 @@ class Runner:
         tmp = path.with_name(METRICS + ".tmp")
         tmp.write_text("".join(lines))
         os.replace(tmp, path)
+
+
+def _demo_id(demo) -> dict:
+    """The demo a run's phase 1 replays: its path and the SHA-256 of the file."""
+    import hashlib
+
+    return {"path": str(demo.path), "sha256": hashlib.sha256(demo.path.read_bytes()).hexdigest()}
 
 
 def read_metrics(run_dir) -> list[dict]:

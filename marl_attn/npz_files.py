@@ -1,0 +1,54 @@
+"""``.npz`` files of recordings (demos, corrections): atomic writes and checked reads."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+
+def write_npz_atomic(path, arrays: dict[str, np.ndarray]) -> Path:
+    """Write ``arrays`` as a compressed .npz at ``path`` via a temporary file in the same
+    directory and ``os.replace``: readers see the old file or the new one, never a part."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_npz(path: Path, kind: str, error: type[Exception]) -> dict[str, np.ndarray]:
+    """Every entry of the .npz at ``path`` (no pickles); a missing or unreadable file is an
+    ``error`` naming the file and ``kind`` (say, "demo file")."""
+    if not path.is_file():
+        raise error(f"{path}: no such {kind}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as err:
+        raise error(
+            f"{path}: not a readable {kind} (truncated or not an .npz archive: {err})"
+        ) from None
+
+
+def meta_of(entries: dict, path: Path, kind: str, error: type[Exception]):
+    """The JSON ``meta`` entry, or an ``error`` (no entry, not JSON)."""
+    if "meta" not in entries:
+        return None
+    try:
+        return json.loads(str(entries["meta"][()]))
+    except (ValueError, TypeError):
+        raise error(f"{path}: not a {kind} ('meta' is not JSON)") from None
