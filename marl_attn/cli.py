@@ -4,8 +4,10 @@ Subcommands: ``train [SCENARIO]`` trains the three phases and writes the report;
 ``evaluate RUN_DIR`` / ``plot RUN_DIR`` redo a run's evaluation or figures;
 ``sweep SCENARIO...`` runs many trainings as Ray tasks and one report;
 ``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
-draws the road and the robot's camera view; ``bench world`` / ``bench env`` / ``bench learner``
-time the world's step, the env's own cost over it, and the learners.
+draws the road and the robot's camera view; ``teleop`` lets a person drive phase 1 at the
+keyboard or join a run as the corrector (:mod:`marl_attn.teleop`); ``bench world`` /
+``bench env`` / ``bench learner`` time the world's step, the env's own cost over it, and the
+learners.
 Errors a user can cause are one line on stderr and exit code 2, never a traceback.
 """
 
@@ -34,6 +36,16 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0, help="seed of the run")
     t.add_argument("--quick", action="store_true", help="a short schedule (tests, tutorials)")
     t.add_argument("--resume", action="store_true", help="continue a stopped run in --out")
+    t.add_argument(
+        "--demo", metavar="FILE", default=None,
+        help="phase 1 replays this recorded drive (marl-attn teleop --record) in place of the "
+        "scripted advisor",
+    )  # fmt: skip
+    t.add_argument(
+        "--pause-at", type=int, choices=[2, 3], default=None, metavar="PHASE",
+        help="stop with a checkpoint when phase 2 or 3 begins (join it with marl-attn teleop "
+        "--join, continue it with --resume)",
+    )  # fmt: skip
     t.add_argument("--no-progress", action="store_true", help="no progress bars")
 
     e = sub.add_parser(
@@ -63,6 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     s.add_argument("--lane", type=int, default=None, help="put the robot on this lane (0 right)")
     s.add_argument("--steps", type=int, default=0, help="drive this many medium steps first")
+
+    _teleop_parser(sub)
 
     b = sub.add_parser(
         "bench", help="time the world, the env or the learner (one JSON line at the end)"
@@ -95,6 +109,77 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _teleop_parser(sub) -> None:
+    k = sub.add_parser(
+        "teleop",
+        help="drive phase 1 yourself and record it, or join a run's phase 2 or 3 as the "
+        "corrector (PyBullet GUI, keyboard)",
+        description="Drive the E-puck yourself in the PyBullet GUI with the paper's keys: up "
+        "arrow fast, left and right arrows turn, m medium, s slow. With --record FILE you "
+        "drive phase 1 (the last key pressed holds) and the drive is written to FILE at the "
+        "end (a demo: train from it with marl-attn train --demo FILE). With --join RUN_DIR "
+        "you continue a stopped run's phase 2 or 3 from its checkpoint as the corrector: hold "
+        "a key down to step in, let go and the learners drive; metrics continue in RUN_DIR "
+        "(interventions counted), a checkpoint follows every episode, and your corrections "
+        "are written to a corrections file. Needs a display. Examples: marl-attn teleop paper "
+        "--record my_drive.npz --episodes 2; marl-attn teleop --join runs/mine --episodes 1",
+    )
+    k.add_argument("scenario", nargs="?", default=None,
+                   help="bundled name or YAML path, with --record (default paper)")  # fmt: skip
+    k.add_argument(
+        "--record", metavar="FILE", default=None,
+        help="the demo file to write; with --join, the corrections file (default "
+        "RUN_DIR/corrections-phaseP-episodeK.npz)",
+    )  # fmt: skip
+    k.add_argument("--join", metavar="RUN_DIR", default=None,
+                   help="continue this run's phase 2 or 3 as the corrector")  # fmt: skip
+    k.add_argument(
+        "--episodes", type=int, default=None,
+        help="episodes to drive (default: 1 with --record, the rest of training with --join)",
+    )  # fmt: skip
+    k.add_argument("--seed", type=int, default=0,
+                   help="seed of the first recorded episode (then +1 each)")  # fmt: skip
+    k.add_argument("--max-steps", type=int, default=None,
+                   help="cut each recorded episode after this many motor steps")  # fmt: skip
+    k.add_argument(
+        "--speed", type=float, default=1.0,
+        help="times real time (default 1: one control period of wall time a motor step)",
+    )  # fmt: skip
+    k.add_argument(
+        "--noise", type=float, default=0.0,
+        help="with --record: the probability that a random action runs instead of yours "
+        "(default 0)",
+    )  # fmt: skip
+
+
+def _teleop(args) -> int:
+    from marl_attn import teleop
+
+    if args.join is not None:
+        given = [f for f, v in (("SCENARIO", args.scenario), ("--max-steps", args.max_steps),
+                                ("--noise", args.noise or None)) if v is not None]  # fmt: skip
+        if given:
+            raise ValueError(f"{', '.join(given)}: only with --record (--join continues the "
+                             "run's own scenario)")  # fmt: skip
+        s = teleop.join(args.join, episodes=args.episodes, record=args.record, speed=args.speed)
+        st = s["state"]
+        again = (f"marl-attn train {args.join}/scenario.json --out {args.join} --seed "
+                 f"{st['seed']}{' --quick' if st['quick'] else ''} --resume")  # fmt: skip
+        print(f"joined {args.join}: {s['episodes']} episode(s), {s['interventions']} "
+              f"interventions in {s['motor_steps']} motor steps; corrections in "
+              f"{s['corrections']}; " + ("training is done" if st["done"] else
+                                        f"continue with: {again}"))  # fmt: skip
+        return 0
+    if args.record is None:
+        raise ValueError("give --record FILE (drive phase 1 and record it) or --join RUN_DIR")
+    s = teleop.record(args.scenario or "paper", args.record, episodes=args.episodes or 1,
+                      seed=args.seed, max_steps=args.max_steps, speed=args.speed,
+                      noise=args.noise)  # fmt: skip
+    print(f"recorded {s['episodes']} episode(s), {s['steps']} motor steps by the "
+          f"{s['advisor']} advisor, to {s['path']}")  # fmt: skip
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from marl_attn.scenario import ScenarioError
@@ -113,7 +198,15 @@ def main(argv: list[str] | None = None) -> int:
                 resume=args.resume,
                 progress=not args.no_progress,
                 command="marl-attn " + " ".join(argv if argv is not None else sys.argv[1:]),
+                demo=args.demo,
+                pause_at=args.pause_at,
             )
+            if summary.get("paused"):
+                st, out = summary["state"], summary["run"]["run_dir"]
+                print(f"paused at phase {st['phase']} episode {st['episode']}: checkpoint in "
+                      f"{out}; join it with marl-attn teleop --join {out}, or continue with "
+                      "--resume")  # fmt: skip
+                return 0
             acl = summary.get("acl", {})
             print(
                 f"ACL: {acl.get('consultations_per_motor_step', float('nan')):.2f} "
@@ -145,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
                 path = plot_run(args.run_dir)
             print(f"wrote {path}")
             return 0
+        if args.command == "teleop":
+            return _teleop(args)
         if args.command == "validate":
             from marl_attn.scenario_io import validate_files
 

@@ -86,10 +86,13 @@ class ScriptedCorrector:
         overlaps the robot's lateral place on the road."""
         length = self._advisor().track.length
         touch = 2 * BODY_RADIUS
+        drift = math.sin(truth.heading_error)
         for arc, lateral, _ in truth.obstacles:
             ahead = (arc - truth.arc_length + length / 2) % length - length / 2
-            beside = abs(lateral - truth.lateral) < touch + self.min_gap
-            if beside and 0.0 < ahead - touch < self.warn_distance:
+            if not 0.0 < ahead - touch < self.warn_distance:
+                continue
+            there = truth.lateral + drift * ahead  # where its heading takes it
+            if min(abs(lateral - truth.lateral), abs(lateral - there)) < touch + self.min_gap:
                 return True
         return False
 

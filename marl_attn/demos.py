@@ -283,22 +283,7 @@ class DemoAdvisor:
         """A :class:`DemoError` naming both scenarios and what differs, unless ``scenario``
         is the one the demo was recorded on (same hash of the full model dump; the sections
         in ``ignore`` may differ)."""
-        meta = self.demo.meta
-        if scenario_hash(scenario) == meta["scenario_hash"]:
-            return
-        recorded = meta["scenario"]
-        current = json.loads(json.dumps(scenario.model_dump(mode="json")))
-        if self.ignore:
-            recorded = {k: v for k, v in recorded.items() if k not in self.ignore}
-            current = {k: v for k, v in current.items() if k not in self.ignore}
-            if recorded == current:
-                return
-        differ = _differences(recorded, current)
-        raise DemoError(
-            f"{self.path}: recorded on scenario {recorded.get('name')!r} "
-            f"(hash {meta['scenario_hash'][:12]}), but the env runs {scenario.name!r} "
-            f"(hash {scenario_hash(scenario)[:12]}); they differ in {', '.join(differ)}"
-        )
+        check_recorded_scenario(self.path, self.demo.meta, scenario, self.ignore)
 
     def reset(self) -> None:
         """Start the next recorded episode."""
@@ -347,6 +332,27 @@ class DemoAdvisor:
                 f"episode {self.episode + 1} ({off:.3g} m off); reset the env with the "
                 f"recorded seed {self.seeds[self.episode]}"
             )
+
+
+def check_recorded_scenario(path, meta: dict, scenario, ignore=(), error=DemoError) -> None:
+    """An ``error`` naming both scenarios and what differs, unless ``scenario`` is the one a
+    recording's ``meta`` was made on (same hash; the top-level sections in ``ignore`` may
+    differ)."""
+    if scenario_hash(scenario) == meta["scenario_hash"]:
+        return
+    recorded = meta["scenario"]
+    current = json.loads(json.dumps(scenario.model_dump(mode="json")))
+    if ignore:
+        recorded = {k: v for k, v in recorded.items() if k not in ignore}
+        current = {k: v for k, v in current.items() if k not in ignore}
+        if recorded == current:
+            return
+    differ = _differences(recorded, current)
+    raise error(
+        f"{path}: recorded on scenario {recorded.get('name')!r} "
+        f"(hash {meta['scenario_hash'][:12]}), but the env runs {scenario.name!r} "
+        f"(hash {scenario_hash(scenario)[:12]}); they differ in {', '.join(differ)}"
+    )
 
 
 def _differences(a, b, where: str = "", limit: int = 6) -> list[str]:

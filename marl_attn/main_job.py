@@ -43,6 +43,16 @@ def departures(scenario) -> list[str]:
     return out
 
 
+def _demo_departure(runner) -> list[str]:
+    demo = runner.demo
+    if demo is None:
+        return []
+    d = demo.demo
+    return [f"phase 1 replays the recorded drive {demo.path.name} ({d.episodes} episode(s), "
+            f"{len(d.actions)} steps, advisor: {d.meta['advisor']}) in place of the scripted "
+            "advisor"]  # fmt: skip
+
+
 def _progress():
     try:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -99,11 +109,15 @@ def train(
     progress: bool = True,
     command: str = "",
     overrides: dict | None = None,
+    demo=None,
+    pause_at: int | None = None,
 ) -> dict:
     """Train, evaluate and report; returns the summary (also in ``out/summary.json``).
 
     ``overrides``: dotted scenario fields (``{"learner.acl.penalty": 30}``), checked like the
-    file."""
+    file. ``demo``: a demo file that drives phase 1 in place of the scripted advisor.
+    ``pause_at``: stop with a checkpoint when that phase (2 or 3) begins, before any
+    evaluation; the summary is then ``{"paused": True, "run": {...}, "state": ...}``."""
     from marl_attn.evaluation import evaluate
     from marl_attn.report import write_report
     from marl_attn.scenario import load_scenario
@@ -112,14 +126,18 @@ def train(
     sc = load_scenario(scenario, **(overrides or {}))
     run_dir = Path(out) if out is not None else default_run_dir(sc.name)
     prog, update = _progress() if progress else (None, None)
-    runner = Runner(sc, run_dir, seed=seed, agents=agents, quick=quick, progress=update)
+    runner = Runner(sc, run_dir, seed=seed, agents=agents, quick=quick, progress=update,
+                    demo=demo)  # fmt: skip
     t0 = time.perf_counter()
     if prog is not None:
         with prog:
-            runner.run(resume=resume)
+            state = runner.run(resume=resume, pause_at=pause_at)
     else:
-        runner.run(resume=resume)
+        state = runner.run(resume=resume, pause_at=pause_at)
     train_s = time.perf_counter() - t0
+    if not state["done"]:
+        runner.env.close()
+        return {"paused": True, "run": {"run_dir": str(run_dir)}, "state": state}
     episodes = runner.schedule.evaluation
     evaluation = evaluate(runner.env, runner.agents, seed, episodes)
     meta = {
@@ -131,7 +149,7 @@ def train(
         "evaluation_episodes": episodes,
         "train_seconds": round(train_s, 1),
         "total_seconds": round(time.perf_counter() - t0, 1),
-        "departures": departures(runner.scenario),
+        "departures": departures(runner.scenario) + _demo_departure(runner),
         "run_dir": str(run_dir),
     }
     meta["gif"] = _gif(runner, run_dir, seed, quick)

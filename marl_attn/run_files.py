@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 
 
-def _scenario(run_dir: Path):
+def run_scenario(run_dir: Path):
+    """The scenario a run was trained on (its ``scenario.json``)."""
     from marl_attn.scenario import Scenario
 
     path = run_dir / "scenario.json"
@@ -23,7 +24,7 @@ def evaluate_run(run_dir, episodes: int | None = None) -> Path:
 
     run_dir = Path(run_dir)
     state = json.loads((run_dir / "checkpoint" / "state.json").read_text())
-    runner = Runner(_scenario(run_dir), run_dir, seed=state["seed"], quick=state["quick"])
+    runner = Runner(run_scenario(run_dir), run_dir, seed=state["seed"], quick=state["quick"])
     runner._restore()
     n = episodes or runner.schedule.evaluation
     evaluation = evaluate(runner.env, runner.agents, state["seed"], n)

@@ -5,17 +5,15 @@ from __future__ import annotations
 
 import json
 import os
-import queue
-import select
 import shutil
 import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from gui_helpers import lines_reader, need_x_tools, next_items, start_xvfb, stop, window, xdotool
 
 import marl_attn
 from marl_attn.advisors import DrivingParams, KeyboardAdvisor, ScriptedAdvisor
@@ -156,111 +154,40 @@ while time.time() - t0 < 90:
 """
 
 
-def _need_x_tools() -> None:
-    if shutil.which("Xvfb") and shutil.which("xdotool"):
-        return
-    if os.environ.get("CI"):
-        pytest.fail("install Debian's xvfb and xdotool")
-    pytest.skip("install Debian's xvfb and xdotool")
-
-
-def _start_xvfb(deadline: float) -> tuple[subprocess.Popen, str]:
-    """Xvfb on a free display (it picks one and writes its number to a pipe)."""
-    r, w = os.pipe()
-    xvfb = subprocess.Popen(
-        ["Xvfb", "-displayfd", str(w), "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-        pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    os.close(w)
-    text = b""
-    while not text.endswith(b"\n") and time.time() < deadline:
-        ready, _, _ = select.select([r], [], [], 0.5)
-        if ready:
-            chunk = os.read(r, 64)
-            if not chunk:
-                break
-            text += chunk
-    os.close(r)
-    assert text.strip(), "Xvfb did not report a display number"
-    return xvfb, f":{text.decode().strip()}"
-
-
-def _actions_reader(proc: subprocess.Popen) -> queue.Queue:
-    """A queue of the executed actions the child prints."""
-    q: queue.Queue = queue.Queue()
-
-    def read():
-        for line in proc.stdout:
-            if line.startswith("ACTION "):
-                q.put(int(line.split()[1]))
-
-    threading.Thread(target=read, daemon=True).start()
-    return q
-
-
-def _next_actions(q: queue.Queue, n: int, deadline: float) -> list[int]:
-    out = []
-    while len(out) < n:
-        out.append(q.get(timeout=max(0.1, deadline - time.time())))
-    return out
-
-
-def _window(display: str, deadline: float) -> str:
-    while time.time() < deadline:
-        found = subprocess.run(
-            ["xdotool", "search", "--name", "Bullet"],
-            env={**os.environ, "DISPLAY": display}, capture_output=True, text=True,
-        )  # fmt: skip
-        if found.stdout.split():
-            return found.stdout.split()[0]
-        time.sleep(0.2)
-    raise AssertionError("no PyBullet window ('Bullet') appeared on the virtual display")
-
-
-def _press_until(key: str, want: int, wid: str, env: dict, q: queue.Queue, deadline: float):
+def _press_until(key: str, want: int, wid: str, env: dict, q, deadline: float):
     """Send ``key`` to the window (again every 20 steps: the first may come before the
     window takes keys) until the executed action is ``want``."""
     seen: list[int] = []
     while not seen or seen[-1] != want:
         if len(seen) % 20 == 0:
-            subprocess.run(["xdotool", "key", "--window", wid, key], env=env, check=True)
-        seen += _next_actions(q, 1, deadline)
+            xdotool(env, "key", "--window", wid, key)
+        seen += next_items(q, 1, deadline)
         assert len(seen) < 300, f"key {key}: executed {seen[-20:]}, never {want}"
 
 
-def _stop(proc: subprocess.Popen | None) -> None:
-    if proc is not None and proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 def test_keyboard_advisor_follows_keys_sent_to_the_gui():
-    _need_x_tools()
+    need_x_tools()
     deadline = time.time() + 60
     xvfb = child = None
     try:
-        xvfb, display = _start_xvfb(deadline)
+        xvfb, display = start_xvfb(deadline)
         env = {**os.environ, "DISPLAY": display, "PYTHONPATH": str(REPO)}
         child = subprocess.Popen(
             [sys.executable, "-c", KEYBOARD_CHILD], cwd=REPO, env=env,
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
         )  # fmt: skip
-        q = _actions_reader(child)
-        first = _next_actions(q, 5, deadline)
+        q = lines_reader(child, "ACTION", lambda rest: int(rest[0]))
+        first = next_items(q, 5, deadline)
         assert first == [MEDIUM] * 5, f"before any key the initial action (medium) holds: {first}"
-        wid = _window(display, deadline)
+        wid = window(display, deadline)
         for key, want in (("s", SLOW), ("Up", FAST), ("Left", LEFT), ("Right", RIGHT),
                           ("m", MEDIUM), ("s", SLOW)):  # fmt: skip
             _press_until(key, want, wid, env, q, deadline)
-            held = _next_actions(q, 8, deadline)
+            held = next_items(q, 8, deadline)
             assert held == [want] * 8, f"after key {key} the action {want} is held: {held}"
     finally:
-        _stop(child)
-        _stop(xvfb)
+        stop(child)
+        stop(xvfb)
 
 
 # -- demos -----------------------------------------------------------------------------------
