@@ -152,6 +152,17 @@ def _teleop_parser(sub) -> None:
     )  # fmt: skip
 
 
+DRIVE_KEYS = (
+    "drive in the PyBullet window: up arrow fast, left and right arrows, m medium, s slow "
+    "(the last key holds); Ctrl-C stops and writes nothing"
+)
+JOIN_KEYS = (
+    "correct the learners in the PyBullet window: hold the up arrow (fast), the left or right "
+    "arrow, m (medium) or s (slow) to step in, let go to let them drive; Ctrl-C stops and "
+    "keeps the episodes that ended"
+)
+
+
 def _teleop(args) -> int:
     from marl_attn import teleop
 
@@ -161,7 +172,8 @@ def _teleop(args) -> int:
         if given:
             raise ValueError(f"{', '.join(given)}: only with --record (--join continues the "
                              "run's own scenario)")  # fmt: skip
-        s = teleop.join(args.join, episodes=args.episodes, record=args.record, speed=args.speed)
+        s = teleop.join(args.join, episodes=args.episodes, record=args.record, speed=args.speed,
+                        on_ready=lambda: print(JOIN_KEYS, flush=True))  # fmt: skip
         st = s["state"]
         again = (f"marl-attn train {args.join}/scenario.json --out {args.join} --seed "
                  f"{st['seed']}{' --quick' if st['quick'] else ''} --resume")  # fmt: skip
@@ -174,7 +186,8 @@ def _teleop(args) -> int:
         raise ValueError("give --record FILE (drive phase 1 and record it) or --join RUN_DIR")
     s = teleop.record(args.scenario or "paper", args.record, episodes=args.episodes or 1,
                       seed=args.seed, max_steps=args.max_steps, speed=args.speed,
-                      noise=args.noise)  # fmt: skip
+                      noise=args.noise,
+                      on_ready=lambda: print(DRIVE_KEYS, flush=True))  # fmt: skip
     print(f"recorded {s['episodes']} episode(s), {s['steps']} motor steps by the "
           f"{s['advisor']} advisor, to {s['path']}")  # fmt: skip
     return 0

@@ -40,6 +40,11 @@ _ARRAYS = ("actions", "advice", "rewards", "xy", "step_starts", "obs_starts")
 _META_KEYS = ("format", "version", "scenario", "scenario_hash", "seeds", "agents")
 
 
+#: Scenario sections that do not move the robot in phases 2 and 3 (when an episode ends, how
+#: agents learn, the curriculum); in phase 1 ``phases.advisor_noise`` does (see ``ignore``).
+NOT_DRIVING = ("episode", "learner", "phases")
+
+
 class DemoError(ValueError):
     """A demo file that cannot be used (one line naming the file and what is wrong)."""
 

@@ -34,7 +34,13 @@ from pathlib import Path
 
 import numpy as np
 
-from marl_attn.demos import DemoError, check_recorded_scenario, load_demo, scenario_hash
+from marl_attn.demos import (
+    NOT_DRIVING,
+    DemoError,
+    check_recorded_scenario,
+    load_demo,
+    scenario_hash,
+)
 from marl_attn.npz_files import meta_of, read_npz, write_npz_atomic
 
 FORMAT = "marl_attn.corrections"
@@ -143,14 +149,17 @@ class ReplayCorrector:
     recorded seeds (``seeds``). At each motor step it offers the action recorded at that
     world step of the episode, if any (a demo: the executed action of every step). With
     ``tolerance`` [m] (None: no check) it checks the robot is where the recording had it.
-    ``attach(world)`` checks the world runs the recorded scenario.
+    ``attach(world)`` checks the world runs the recorded scenario, but for the sections in
+    ``ignore`` (by default those that do not move the robot in phases 2 and 3:
+    ``episode``, ``learner``, ``phases``).
     """
 
     name = "replay-corrector"
 
-    def __init__(self, path, tolerance: float | None = 1e-6):
+    def __init__(self, path, tolerance: float | None = 1e-6, ignore=NOT_DRIVING):
         self.path = Path(path)
         self.tolerance = tolerance
+        self.ignore = tuple(ignore)
         self.episode = -1
         try:
             self.meta, arrays = load_corrections(self.path)
@@ -176,7 +185,8 @@ class ReplayCorrector:
         return list(self.meta.get("seeds", [None] * self.episodes))
 
     def attach(self, world) -> None:
-        check_recorded_scenario(self.path, self.meta, world.scenario, error=CorrectionsError)
+        check_recorded_scenario(self.path, self.meta, world.scenario, self.ignore,
+                                error=CorrectionsError)  # fmt: skip
 
     def reset(self) -> None:
         self.episode += 1

@@ -98,25 +98,27 @@ def _gui_closed() -> TeleopError:
 
 def record(scenario="paper", path="demo.npz", episodes: int = 1, seed: int = 0,
            max_steps: int | None = None, speed: float | None = 1.0, noise: float = 0.0,
-           advisor=None, gui: bool = True) -> dict:  # fmt: skip
+           advisor=None, gui: bool = True, on_ready=None) -> dict:  # fmt: skip
     """A person drives phase 1 (``advisor``: the keyboard by default) and the drive is
     recorded to ``path``: ``episodes`` episodes, episode k reset with seed ``seed + k``, cut
     after ``max_steps`` steps (None: the scenario ends it). ``noise``: the probability that
     a random action runs instead of the person's (0: none; the scenario's
-    ``phases.advisor_noise`` is for the scripted advisor). Returns a summary."""
+    ``phases.advisor_noise`` is for the scripted advisor). ``on_ready()`` is called once all
+    is checked, before the window opens. Returns a summary."""
+    if not 0.0 <= noise <= 1.0:
+        raise TeleopError(f"noise must lie in [0, 1], got {noise}")
+    if gui:
+        check_display()  # before pybullet is imported: its banner would precede the error
     import pybullet as p
 
     from marl_attn.advisors import KeyboardAdvisor
     from marl_attn.demos import load_demo, record_demo
     from marl_attn.road_env import RoadParallelEnv
-
-    if not 0.0 <= noise <= 1.0:
-        raise TeleopError(f"noise must lie in [0, 1], got {noise}")
-    if gui:
-        check_display()
     driver = _paced(advisor or KeyboardAdvisor(), speed)
     env = RoadParallelEnv(scenario, phase=1, render_mode="human" if gui else None, advisor=driver)
     env.advisor_noise = noise
+    if on_ready is not None:
+        on_ready()
     try:
         out = record_demo(env, path, episodes=episodes, seed=seed, max_steps=max_steps)
     except p.error:
@@ -129,23 +131,18 @@ def record(scenario="paper", path="demo.npz", episodes: int = 1, seed: int = 0,
 
 
 def join(run_dir, episodes: int | None = None, corrector=None, record=None,
-         speed: float | None = 1.0, gui: bool = True) -> dict:  # fmt: skip
+         speed: float | None = 1.0, gui: bool = True, on_ready=None) -> dict:  # fmt: skip
     """Continue the run in ``run_dir`` from its checkpoint (phase 2 or 3) with ``corrector``
     (None: :class:`~marl_attn.correctors.KeyboardCorrector` in the GUI) asked at every motor
     step, for ``episodes`` episodes (None: to the end of training; the report is not written:
     ``marl-attn train --resume`` finishes the run). The corrections go to ``record`` (default
-    ``RUN_DIR/corrections-phaseP-episodeK.npz``, where the session began). Returns a summary.
+    ``RUN_DIR/corrections-phaseP-episodeK.npz``, where the session began). ``on_ready()`` is
+    called once all is checked, before the window opens. Returns a summary.
     """
-    import pybullet as p
-
-    from marl_attn.correctors import KeyboardCorrector
-    from marl_attn.recorded_corrections import CorrectionRecorder
-    from marl_attn.run_files import run_scenario
     from marl_attn.run_lock import RunLock
-    from marl_attn.training import STATE, Runner, episode_seed, read_metrics
 
     run_dir = Path(run_dir)
-    state_file = run_dir / "checkpoint" / STATE
+    state_file = run_dir / "checkpoint" / "state.json"
     if not state_file.is_file():
         raise TeleopError(f"{run_dir}: no checkpoint to join (not a marl-attn train run?)")
     state = json.loads(state_file.read_text())
@@ -161,6 +158,12 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     RunLock(run_dir).acquire().release()  # refuse a live writer before opening a window
     if gui:
         check_display()
+    import pybullet as p
+
+    from marl_attn.correctors import KeyboardCorrector
+    from marl_attn.recorded_corrections import CorrectionRecorder
+    from marl_attn.run_files import run_scenario
+    from marl_attn.training import Runner, episode_seed, read_metrics
     name = f"corrections-phase{state['phase']}-episode{state['episode']}.npz"
     record = Path(record) if record else run_dir / name
     recorder = CorrectionRecorder(_paced(corrector or KeyboardCorrector(), speed))
@@ -174,6 +177,8 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
                     render_mode="human" if gui else None)  # fmt: skip
     runner.schedule.checkpoint_every = 1  # a person's episodes are kept as they end
     lines = len(read_metrics(run_dir)[: state["metrics_lines"]])
+    if on_ready is not None:
+        on_ready()
     try:
         runner.run(resume=True, episodes=episodes)
     except p.error:

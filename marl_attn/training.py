@@ -32,9 +32,6 @@ from marl_attn.task import LDES
 STATE = "state.json"
 METRICS = "metrics.jsonl"
 FORMAT = "marl_attn.run/1"
-#: Scenario sections a demo may differ in from the run it trains: they do not move the robot
-#: (the demo's episodes are replayed with their own lengths and perturbation rate).
-DEMO_MAY_DIFFER = ("episode", "learner", "phases")
 
 
 def episode_seed(seed: int, phase: int, episode: int) -> int:
@@ -93,9 +90,10 @@ class Runner:
         self.corrector = corrector
         self.demo = None
         if demo is not None:
-            from marl_attn.demos import DemoAdvisor
+            from marl_attn.demos import NOT_DRIVING, DemoAdvisor
 
-            self.demo = DemoAdvisor(demo, ignore=DEMO_MAY_DIFFER)
+            # The demo's episodes replay with their own lengths and perturbation rate.
+            self.demo = DemoAdvisor(demo, ignore=NOT_DRIVING)
             self.demo.check_scenario(self.scenario)
             self.schedule.phase1 = self.demo.demo.episodes
             self.state["demo"] = _demo_id(self.demo)
