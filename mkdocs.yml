@@ -32,6 +32,7 @@ nav:
       - 2. Author a scenario: tutorials/scenario.md
       - 3. Plug your own agent: tutorials/own-agent.md
       - 4. Reproduce the paper: tutorials/reproduce.md
+      - 5. Be the advisor: tutorials/advisor.md
   - Reference:
       - The environment: reference/env.md
       - Agents and training: reference/agents.md

@@ -134,19 +134,19 @@ def _teleop_parser(sub) -> None:
     k.add_argument("--join", metavar="RUN_DIR", default=None,
                    help="continue this run's phase 2 or 3 as the corrector")  # fmt: skip
     k.add_argument(
-        "--episodes", type=int, default=None,
+        "--episodes", type=int, default=None, metavar="N",
         help="episodes to drive (default: 1 with --record, the rest of training with --join)",
     )  # fmt: skip
-    k.add_argument("--seed", type=int, default=0,
-                   help="seed of the first recorded episode (then +1 each)")  # fmt: skip
-    k.add_argument("--max-steps", type=int, default=None,
+    k.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="seed of the first recorded episode, then +1 each (default 0)")  # fmt: skip
+    k.add_argument("--max-steps", type=int, default=None, metavar="N",
                    help="cut each recorded episode after this many motor steps")  # fmt: skip
     k.add_argument(
-        "--speed", type=float, default=1.0,
+        "--speed", type=float, default=1.0, metavar="X",
         help="times real time (default 1: one control period of wall time a motor step)",
     )  # fmt: skip
     k.add_argument(
-        "--noise", type=float, default=0.0,
+        "--noise", type=float, default=0.0, metavar="P",
         help="with --record: the probability that a random action runs instead of yours "
         "(default 0)",
     )  # fmt: skip
@@ -167,8 +167,9 @@ def _teleop(args) -> int:
     from marl_attn import teleop
 
     if args.join is not None:
-        given = [f for f, v in (("SCENARIO", args.scenario), ("--max-steps", args.max_steps),
-                                ("--noise", args.noise or None)) if v is not None]  # fmt: skip
+        only = (("SCENARIO", args.scenario), ("--seed", args.seed),
+                ("--max-steps", args.max_steps), ("--noise", args.noise or None))  # fmt: skip
+        given = [flag for flag, value in only if value is not None]
         if given:
             raise ValueError(f"{', '.join(given)}: only with --record (--join continues the "
                              "run's own scenario)")  # fmt: skip
@@ -185,7 +186,7 @@ def _teleop(args) -> int:
     if args.record is None:
         raise ValueError("give --record FILE (drive phase 1 and record it) or --join RUN_DIR")
     s = teleop.record(args.scenario or "paper", args.record, episodes=args.episodes or 1,
-                      seed=args.seed, max_steps=args.max_steps, speed=args.speed,
+                      seed=args.seed or 0, max_steps=args.max_steps, speed=args.speed,
                       noise=args.noise,
                       on_ready=lambda: print(DRIVE_KEYS, flush=True))  # fmt: skip
     print(f"recorded {s['episodes']} episode(s), {s['steps']} motor steps by the "

@@ -44,13 +44,12 @@ def departures(scenario) -> list[str]:
 
 
 def _demo_departure(runner) -> list[str]:
-    demo = runner.demo
-    if demo is None:
+    """The run's phase 1 replayed a recorded drive (noted in its state, so also on resume)."""
+    demo = runner.state.get("demo")
+    if not demo:
         return []
-    d = demo.demo
-    return [f"phase 1 replays the recorded drive {demo.path.name} ({d.episodes} episode(s), "
-            f"{len(d.actions)} steps, advisor: {d.meta['advisor']}) in place of the scripted "
-            "advisor"]  # fmt: skip
+    return [f"phase 1 replayed the recorded drive {Path(demo['path']).name} in place of the "
+            "scripted advisor"]  # fmt: skip
 
 
 def _progress():

@@ -6,10 +6,11 @@ import json
 from pathlib import Path
 
 
-def run_scenario(run_dir: Path):
+def run_scenario(run_dir):
     """The scenario a run was trained on (its ``scenario.json``)."""
     from marl_attn.scenario import Scenario
 
+    run_dir = Path(run_dir)
     path = run_dir / "scenario.json"
     if not path.exists():
         raise FileNotFoundError(f"{run_dir} is not a marl_attn run (no scenario.json)")

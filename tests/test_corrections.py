@@ -158,9 +158,10 @@ def test_phase2_corrections_mean_fewer_collisions_on_the_paper_road(tmp_path, qu
     last episode, where the corrector is asked at one motor step in three).
 
     Before the corrector also stepped in for a robot in the way (``warn_distance``, the
-    robot's heading included) and always offered the advisor's action, the corrected
-    ``full`` drive hit the second robot (in the left lane) in 2 of 3 episodes: a 1-s look at
-    the proposed action came too late to move a lane over.
+    robot's heading included) and always offered the advisor's action, the same runs with
+    corrections measured: ``quick`` 1 collision, 3 robots met; ``full`` 2 collisions, 9
+    robots met, one of them the second robot (in the left lane) with the corrector asked at
+    two steps in three: a 1-s look at the proposed action came too late to move a lane over.
     """
     without = _phase2(tmp_path, False, quick, episodes)
     with_ = _phase2(tmp_path, True, quick, episodes)
