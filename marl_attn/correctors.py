@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import math
 
-from marl_attn.advisors import Keyboard, ScriptedAdvisor, attach_error
+from marl_attn.advisors import ScriptedAdvisor
+from marl_attn.keyboard import Keyboard, attach_error
 from marl_attn.world.epuck import BODY_RADIUS, Pose, integrate
 
 
@@ -118,7 +119,7 @@ class KeyboardCorrector:
     While a key is held down (up arrow fast, left arrow left, right arrow right, ``m``
     medium, ``s`` slow) its action runs in place of the proposed one; with no key held it
     offers nothing, and the learners drive. ``attach(world)`` (the env calls it) takes the
-    world's GUI window (:class:`marl_attn.advisors.Keyboard`).
+    world's GUI window (:class:`marl_attn.keyboard.Keyboard`).
     """
 
     name = "keyboard-corrector"

@@ -49,7 +49,8 @@ the current decision, zeros otherwise (paper eq. 6).
 ## Phases
 1. The advisor drives (a scripted expert on ground truth by default; any callable
    `advisor(truth, sensing) -> 0..4`, given the world by `advisor.attach(world)` if it has
-   that method, and `advisor.reset()` at every reset). Every step is a motor step. With
+   that method, and `advisor.reset()` at every reset; `env.advisor = ...` swaps it, None
+   for the scripted one). Every step is a motor step. With
    `phases.advisor_noise` = p, a random motor action runs instead with probability p
    (`chosen_by: noise`); infos' `advisor_action` always holds the advisor's choice.
 2. No advisor: the fusion rule picks the motor action from the live agents' decisions: the
@@ -65,8 +66,10 @@ the current decision, zeros otherwise (paper eq. 6).
    only motor actions remain.
 
 ## Corrections (phases 2 and 3)
-`corrector=` attaches an advisor that may step in (paper Fig. 1: "his actions get directly
-through when present"): at each motor decision, with probability
+`corrector=` (or `env.corrector = ...` later, attached to a built world at once) attaches an
+advisor that may step in (paper Fig. 1: "his actions get directly through when present";
+`marl_attn.correctors`: scripted, a person at the keyboard; `marl_attn.recorded_corrections`:
+replayed): at each motor decision, with probability
 `env.correction_probability`, it is called as `corrector(truth, sensing, proposed_action)` and
 returns a motor action 0..4 or None. An offered action runs in place of the fused one
 (phase 2) or the ACL's motor choice (phase 3; the consultations made still cost what they

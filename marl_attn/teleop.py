@@ -111,9 +111,10 @@ def record(scenario="paper", path="demo.npz", episodes: int = 1, seed: int = 0,
         check_display()  # before pybullet is imported: its banner would precede the error
     import pybullet as p
 
-    from marl_attn.advisors import KeyboardAdvisor
     from marl_attn.demos import load_demo, record_demo
+    from marl_attn.keyboard import KeyboardAdvisor
     from marl_attn.road_env import RoadParallelEnv
+
     driver = _paced(advisor or KeyboardAdvisor(), speed)
     env = RoadParallelEnv(scenario, phase=1, render_mode="human" if gui else None, advisor=driver)
     env.advisor_noise = noise
@@ -164,6 +165,7 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     from marl_attn.recorded_corrections import CorrectionRecorder
     from marl_attn.run_files import run_scenario
     from marl_attn.training import Runner, episode_seed, read_metrics
+
     name = f"corrections-phase{state['phase']}-episode{state['episode']}.npz"
     record = Path(record) if record else run_dir / name
     recorder = CorrectionRecorder(_paced(corrector or KeyboardCorrector(), speed))
