@@ -10,9 +10,14 @@ the corrector (``marl-attn teleop``).
   whose checkpoint is in phase 2 or 3) from its checkpoint in the GUI, the person as the
   corrector (:class:`marl_attn.correctors.KeyboardCorrector`: hold a key to step in, let go
   to let the learners drive). Metrics go on in the run's ``metrics.jsonl`` (interventions
-  counted per episode), a checkpoint follows every episode, and the corrections offered are
-  written to a corrections file (:mod:`marl_attn.recorded_corrections`). A run that another
-  live process is writing is refused (:mod:`marl_attn.run_lock`).
+  counted per episode), a checkpoint follows every episode, and the corrections offered in
+  the episodes that ended are written to a corrections file
+  (:mod:`marl_attn.recorded_corrections`) after each. A run that another live process is
+  writing is refused (:mod:`marl_attn.run_lock`).
+
+Closing the PyBullet window ends the process at once (PyBullet exits on the X error, there is
+no Python exception to catch): a recording is lost, a joined run keeps its episodes that
+ended. Ctrl-C in the terminal is the clean stop.
 
 Both pace the simulation at ``speed`` times real time (one control period of wall time per
 motor step; None: as fast as it runs), so that a person can react.
@@ -171,8 +176,15 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     recorder = CorrectionRecorder(_paced(corrector or KeyboardCorrector(), speed))
     played: list[tuple[int, int]] = []
 
+    def save() -> None:
+        recorder.save(record, seeds=[episode_seed(state["seed"], ph, k) for ph, k in played],
+                      phases=[ph for ph, _ in played])  # fmt: skip
+
     def progress(phase, episode, total, stats):
+        # After every episode, beside its checkpoint: PyBullet ends the process at once when
+        # its window is closed.
         played.append((phase, episode - 1))
+        save()
 
     runner = Runner(run_scenario(run_dir), run_dir, seed=state["seed"], quick=state["quick"],
                     progress=progress, corrector=recorder,
@@ -187,9 +199,6 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
         raise _gui_closed() from None
     finally:
         runner.env.close()
-        if played:
-            recorder.save(record, seeds=[episode_seed(state["seed"], ph, k) for ph, k in played],
-                          phases=[ph for ph, _ in played])  # fmt: skip
     new = read_metrics(run_dir)[lines:]
     return {
         "run_dir": str(run_dir),
