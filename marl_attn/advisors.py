@@ -6,7 +6,8 @@ builds its World and ``reset()`` at every reset, if the advisor has them.
 
 - :class:`ScriptedAdvisor`, the default phase-1 driver: an expert on ground truth and the
   track's geometry that keeps right and overtakes on the left.
-- :class:`KeyboardAdvisor`: a person at the PyBullet GUI with the paper's keys.
+- :class:`KeyboardAdvisor`: a person at the PyBullet GUI with the paper's keys (in
+  :mod:`marl_attn.keyboard`, with the held-key API the keyboard corrector shares).
 - :class:`marl_attn.demos.DemoAdvisor`: a recorded drive, replayed.
 """
 
@@ -17,8 +18,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
+from marl_attn.keyboard import KEYS, Keyboard, KeyboardAdvisor, KeyState  # noqa: F401
 from marl_attn.world.epuck import BODY_RADIUS, body_velocity
 from marl_attn.world.track import Track
 
@@ -391,64 +392,6 @@ class ScriptedAdvisor:
             return cost
         behind = (np.abs(dl) < TOUCH + prm.clearance) & (ds > 0.0) & (ds < prm.follow_gap)
         return cost + np.where(behind, 300.0 * ((prm.follow_gap - ds) / prm.follow_gap) ** 2, 0.0)
-
-
-#: The paper's keys: up arrow fast, left arrow left, right arrow right, m medium, s slow.
-KEYS = {
-    p.B3G_UP_ARROW: FAST,
-    p.B3G_LEFT_ARROW: LEFT,
-    p.B3G_RIGHT_ARROW: RIGHT,
-    ord("m"): MEDIUM,
-    ord("s"): SLOW,
-}
-_PRESSED = p.KEY_WAS_TRIGGERED | p.KEY_IS_DOWN
-
-
-class KeyboardAdvisor:
-    """A person drives with the paper's keys in the PyBullet GUI (``render_mode="human"``).
-
-    Up arrow fast, left arrow left, right arrow right, ``m`` medium, ``s`` slow. The last
-    action chosen is held while no key is pressed; each episode starts with the scenario's
-    ``robot.initial_action``. ``attach(world)`` (the env calls it) takes the world's GUI
-    client and turns off the GUI's own keyboard shortcuts (``s`` would toggle shadows).
-    """
-
-    name = "keyboard"
-
-    def __init__(self):
-        self.client = None
-        self.initial = MEDIUM
-        self.action = MEDIUM
-
-    def attach(self, world) -> None:
-        """Read keys from ``world``'s client, which must be a GUI connection."""
-        info = world.client.getConnectionInfo()
-        if info.get("connectionMethod") != p.GUI:
-            raise ValueError(
-                "KeyboardAdvisor needs the PyBullet GUI: create the env with "
-                'render_mode="human" (this world is a DIRECT connection)'
-            )
-        self.client = world.client
-        self.client.configureDebugVisualizer(p.COV_ENABLE_KEYBOARD_SHORTCUTS, 0)
-        names = ("fast", "left", "right", "medium", "slow")
-        self.initial = names.index(world.scenario.robot.initial_action)
-        self.action = self.initial
-
-    def reset(self) -> None:
-        """A new episode: back to the initial action."""
-        self.action = self.initial
-
-    def __call__(self, truth=None, sensing=None) -> int:
-        """The action of the last key pressed (the one before if none is pressed now)."""
-        if self.client is None:
-            raise RuntimeError(
-                "KeyboardAdvisor is not attached to a world: pass it to "
-                'marl_attn.parallel_env(..., render_mode="human", advisor=KeyboardAdvisor())'
-            )
-        for key, state in self.client.getKeyboardEvents().items():
-            if key in KEYS and state & _PRESSED:
-                self.action = KEYS[key]
-        return self.action
 
 
 def _wrap(a):

@@ -9,7 +9,8 @@ advisor's choices: with the same scenario and seeds the drive is the same, step 
 
 File layout (``S`` steps over ``E`` episodes; episode ``e`` has steps
 ``step_starts[e] .. step_starts[e + 1]`` and observations ``obs_starts[e] .. obs_starts[e + 1]``,
-one more than its steps: the reset's, then one after every step):
+one more than its steps: the reset's, then one after every step; ``meta`` also notes the
+``advisor``'s name, the env's ``advisor_noise`` and each episode's end):
 
 | entry | dtype, shape | |
 |---|---|---|
@@ -26,19 +27,22 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
-import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from marl_attn.npz_files import meta_of, read_npz, write_npz_atomic
+
 FORMAT = "marl_attn.demo"
 VERSION = 1
 _ARRAYS = ("actions", "advice", "rewards", "xy", "step_starts", "obs_starts")
 _META_KEYS = ("format", "version", "scenario", "scenario_hash", "seeds", "agents")
+
+
+#: Scenario sections that do not move the robot in phases 2 and 3 (when an episode ends, how
+#: agents learn, the curriculum); in phase 1 ``phases.advisor_noise`` does (see ``ignore``).
+NOT_DRIVING = ("episode", "learner", "phases")
 
 
 class DemoError(ValueError):
@@ -78,9 +82,10 @@ def record_demo(env, path, episodes: int = 1, seed: int = 0, max_steps: int | No
         "seeds": [seed + k for k in range(episodes)],
         "agents": rec.agents,
         "advisor": getattr(env.advisor, "name", type(env.advisor).__name__),
+        "advisor_noise": env.advisor_noise,
         "ends": rec.ends,
     }
-    return _write_atomic(Path(path), rec.arrays(meta))
+    return write_npz_atomic(path, rec.arrays(meta))
 
 
 def _neutral_actions(env) -> dict:
@@ -151,22 +156,6 @@ class _Recorder:
         return out
 
 
-def _write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> Path:
-    """Write ``arrays`` as an .npz at ``path`` via a temporary file and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 # -- reading ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Demo:
@@ -191,6 +180,14 @@ class Demo:
         """The seed each episode was reset with."""
         return list(self.meta["seeds"])
 
+    @property
+    def advisor_noise(self) -> float:
+        """The env's perturbation rate while recording (the scenario's if not noted)."""
+        noise = self.meta.get("advisor_noise")
+        if noise is None:
+            noise = self.meta["scenario"].get("phases", {}).get("advisor_noise", 0.0)
+        return float(noise)
+
     def episode_steps(self, e: int) -> slice:
         """The steps of episode ``e``."""
         return slice(int(self.step_starts[e]), int(self.step_starts[e + 1]))
@@ -199,15 +196,7 @@ class Demo:
 def load_demo(path) -> Demo:
     """Read and check a demo file; any problem is a :class:`DemoError` naming the file."""
     path = Path(path)
-    if not path.is_file():
-        raise DemoError(f"{path}: no such demo file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            entries = {k: z[k] for k in z.files}
-    except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError) as err:
-        raise DemoError(
-            f"{path}: not a readable demo file (truncated or not an .npz archive: {err})"
-        ) from None
+    entries = read_npz(path, "demo file", DemoError)
     meta = _meta(path, entries)
     return _demo(path, meta, entries)
 
@@ -215,10 +204,7 @@ def load_demo(path) -> Demo:
 def _meta(path: Path, entries: dict) -> dict:
     if "meta" not in entries:
         raise DemoError(f"{path}: not a demo file (no 'meta' entry); record one with record_demo")
-    try:
-        meta = json.loads(str(entries["meta"][()]))
-    except (ValueError, TypeError):
-        raise DemoError(f"{path}: not a demo file ('meta' is not JSON)") from None
+    meta = meta_of(entries, path, "demo file", DemoError)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise DemoError(f"{path}: not a demo file (format is not {FORMAT!r})")
     if meta.get("version") != VERSION:
@@ -272,14 +258,18 @@ class DemoAdvisor:
     the world runs the scenario the demo was recorded on. Reset the env with the recorded
     seeds (``demo_advisor.seeds``) and the drive is the recorded one; with ``tolerance``
     [m] (None: no check) every step checks the robot is where the recording says it was.
+    ``ignore``: top-level scenario sections left out of the scenario check (say
+    ``("episode", "learner")``: when an episode ends and how agents learn do not move the
+    robot; the training runner replays a demo so).
     """
 
     name = "demo"
 
-    def __init__(self, path, tolerance: float | None = 1e-6):
+    def __init__(self, path, tolerance: float | None = 1e-6, ignore: tuple[str, ...] = ()):
         self.demo = load_demo(path)
         self.path = self.demo.path
         self.tolerance = tolerance
+        self.ignore = tuple(ignore)
         self.episode = -1
         self.step = 0
         self.attached = False
@@ -296,21 +286,23 @@ class DemoAdvisor:
 
     def check_scenario(self, scenario) -> None:
         """A :class:`DemoError` naming both scenarios and what differs, unless ``scenario``
-        is the one the demo was recorded on (same hash of the full model dump)."""
-        meta = self.demo.meta
-        if scenario_hash(scenario) == meta["scenario_hash"]:
-            return
-        recorded = meta["scenario"]
-        differ = _differences(recorded, scenario.model_dump(mode="json"))
-        raise DemoError(
-            f"{self.path}: recorded on scenario {recorded.get('name')!r} "
-            f"(hash {meta['scenario_hash'][:12]}), but the env runs {scenario.name!r} "
-            f"(hash {scenario_hash(scenario)[:12]}); they differ in {', '.join(differ)}"
-        )
+        is the one the demo was recorded on (same hash of the full model dump; the sections
+        in ``ignore`` may differ)."""
+        check_recorded_scenario(self.path, self.demo.meta, scenario, self.ignore)
 
     def reset(self) -> None:
         """Start the next recorded episode."""
         self.episode += 1
+        self.step = 0
+
+    def seek(self, episode: int) -> None:
+        """The next ``reset()`` starts recorded episode ``episode`` (0-based)."""
+        if not 0 <= episode < self.demo.episodes:
+            raise DemoError(
+                f"{self.path}: the recording has {self.demo.episodes} episode(s), not an "
+                f"episode {episode + 1}"
+            )
+        self.episode = episode - 1
         self.step = 0
 
     def __call__(self, truth, sensing=None) -> int:
@@ -345,6 +337,27 @@ class DemoAdvisor:
                 f"episode {self.episode + 1} ({off:.3g} m off); reset the env with the "
                 f"recorded seed {self.seeds[self.episode]}"
             )
+
+
+def check_recorded_scenario(path, meta: dict, scenario, ignore=(), error=DemoError) -> None:
+    """An ``error`` naming both scenarios and what differs, unless ``scenario`` is the one a
+    recording's ``meta`` was made on (same hash; the top-level sections in ``ignore`` may
+    differ)."""
+    if scenario_hash(scenario) == meta["scenario_hash"]:
+        return
+    recorded = meta["scenario"]
+    current = json.loads(json.dumps(scenario.model_dump(mode="json")))
+    if ignore:
+        recorded = {k: v for k, v in recorded.items() if k not in ignore}
+        current = {k: v for k, v in current.items() if k not in ignore}
+        if recorded == current:
+            return
+    differ = _differences(recorded, current)
+    raise error(
+        f"{path}: recorded on scenario {recorded.get('name')!r} "
+        f"(hash {meta['scenario_hash'][:12]}), but the env runs {scenario.name!r} "
+        f"(hash {scenario_hash(scenario)[:12]}); they differ in {', '.join(differ)}"
+    )
 
 
 def _differences(a, b, where: str = "", limit: int = 6) -> list[str]:

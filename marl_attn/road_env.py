@@ -49,7 +49,8 @@ the current decision, zeros otherwise (paper eq. 6).
 ## Phases
 1. The advisor drives (a scripted expert on ground truth by default; any callable
    `advisor(truth, sensing) -> 0..4`, given the world by `advisor.attach(world)` if it has
-   that method, and `advisor.reset()` at every reset). Every step is a motor step. With
+   that method, and `advisor.reset()` at every reset; `env.advisor = ...` swaps it, None
+   for the scripted one). Every step is a motor step. With
    `phases.advisor_noise` = p, a random motor action runs instead with probability p
    (`chosen_by: noise`); infos' `advisor_action` always holds the advisor's choice.
 2. No advisor: the fusion rule picks the motor action from the live agents' decisions: the
@@ -66,8 +67,10 @@ the current decision, zeros otherwise (paper eq. 6).
    only motor actions remain.
 
 ## Corrections (phases 2 and 3)
-`corrector=` attaches an advisor that may step in (paper Fig. 1: "his actions get directly
-through when present"): at each motor decision, with probability
+`corrector=` (or `env.corrector = ...` later, attached to a built world at once) attaches an
+advisor that may step in (paper Fig. 1: "his actions get directly through when present";
+`marl_attn.correctors`: scripted, a person at the keyboard; `marl_attn.recorded_corrections`:
+replayed): at each motor decision, with probability
 `env.correction_probability`, it is called as `corrector(truth, sensing, proposed_action)` and
 returns a motor action 0..4 or None. An offered action runs in place of the fused one
 (phase 2) or the ACL's motor choice (phase 3; the consultations made still cost what they
@@ -179,7 +182,7 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self._obs_spaces = {a: _observation_space(a, fo_ir) for a in AGENTS}
         self._act_spaces = {a: action_space(a) for a in AGENTS}
         self._advisor = advisor
-        self.corrector = corrector
+        self._corrector = corrector
         self.correction_probability = 1.0  # the chance that the corrector is asked, a step
         self._seed = self.scenario.seed if seed is None else seed
         self._world = None
@@ -210,18 +213,38 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             from marl_attn.world.world import World
 
             self._world = World(self.scenario, seed=self._seed, gui=self.render_mode == "human")
-            for helper in (self._advisor, self.corrector):
-                if hasattr(helper, "attach"):
-                    helper.attach(self._world)  # e.g. the keyboard advisor needs the GUI
+            for helper in (self._advisor, self._corrector):
+                self._attach(helper)  # e.g. the keyboard advisor needs the GUI
         return self._world
 
     @property
     def advisor(self):
+        """The phase-1 driver (the scripted advisor unless one was given)."""
         if self._advisor is None:
             from marl_attn.advisors import ScriptedAdvisor
 
             self._advisor = ScriptedAdvisor.for_world(self.world)
         return self._advisor
+
+    @advisor.setter
+    def advisor(self, advisor) -> None:
+        """Another phase-1 driver (None: the scripted one), attached at once to a built world."""
+        self._advisor = advisor
+        self._attach(advisor)
+
+    @property
+    def corrector(self):
+        """The advisor that may step in in phases 2 and 3 (None: none)."""
+        return self._corrector
+
+    @corrector.setter
+    def corrector(self, corrector) -> None:
+        self._corrector = corrector
+        self._attach(corrector)
+
+    def _attach(self, helper) -> None:
+        if self._world is not None and hasattr(helper, "attach"):
+            helper.attach(self._world)
 
     # -- episode -----------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):

@@ -6,9 +6,11 @@ import json
 from pathlib import Path
 
 
-def _scenario(run_dir: Path):
+def run_scenario(run_dir):
+    """The scenario a run was trained on (its ``scenario.json``)."""
     from marl_attn.scenario import Scenario
 
+    run_dir = Path(run_dir)
     path = run_dir / "scenario.json"
     if not path.exists():
         raise FileNotFoundError(f"{run_dir} is not a marl_attn run (no scenario.json)")
@@ -23,7 +25,7 @@ def evaluate_run(run_dir, episodes: int | None = None) -> Path:
 
     run_dir = Path(run_dir)
     state = json.loads((run_dir / "checkpoint" / "state.json").read_text())
-    runner = Runner(_scenario(run_dir), run_dir, seed=state["seed"], quick=state["quick"])
+    runner = Runner(run_scenario(run_dir), run_dir, seed=state["seed"], quick=state["quick"])
     runner._restore()
     n = episodes or runner.schedule.evaluation
     evaluation = evaluate(runner.env, runner.agents, state["seed"], n)
