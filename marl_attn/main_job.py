@@ -39,6 +39,16 @@ def departures(scenario) -> list[str]:
         "the LDEs learn the advisor's actions as demonstrations (u = 1) in phase 1 and at a "
         "much smaller rate from TD-weighted motor rewards afterwards"
     )
+    frozen = [
+        kind
+        for kind, hyper in (("vision", lrn.vision), ("IR", lrn.ir))
+        if hyper.learn_in_phase3 is False
+    ]
+    if frozen:
+        out.append(
+            f"the {' and '.join(frozen)} LDEs stop learning in phase 3 (the paper's keep "
+            "learning; learner.vision/ir.learn_in_phase3: true)"
+        )
     if scenario.phases.phase2_fusion != "max_expertness":
         out.append(f"phase 2 fuses by {scenario.phases.phase2_fusion}, not the max rule")
     return out

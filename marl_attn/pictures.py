@@ -452,7 +452,8 @@ def snapshot(
 
     if steps < 0:
         raise ValueError(f"steps must be 0 or more, not {steps}")
-    overrides = {}
+    # the scenario's own start pose, not a jittered one
+    overrides = {f"robot.start.jitter.{k}": 0.0 for k in ("arc_length", "lateral", "heading")}
     if arc_length is not None:
         overrides["robot.start.arc_length"] = arc_length
     if lane is not None:

@@ -97,7 +97,8 @@ track:
   line_width: 0.012
   centre_line: dashed
 robot:
-  start: {arc_length: 0.0, lane: 0}
+  # a different start each episode (seeded), so that evaluation episodes are different drives
+  start: {arc_length: 0.0, lane: 0, jitter: {arc_length: 0.3, lateral: 0.01, heading: 0.1}}
   ir_noise: true
 obstacles:
   - {arc_length: 7.95, lane: 0}
@@ -105,3 +106,16 @@ physics:
   drive: kinematic
   time_step: 0.004166666666666667
   control_period: 0.2
+# This project's recipe (measured in issue 5; every run's report lists these departures from
+# the paper). The paper's own variant: --set perception.gist=lde_mn
+# --set learner.vision.learn_in_phase3=true --set learner.ir.learn_in_phase3=true
+perception:
+  # the gist: MN then IR each decision (IR is cheap and shows what MN cannot: a robot close)
+  gist: [lde_mn, lde_ir]
+learner:
+  # the LDEs keep what phases 1 and 2 taught them: phase-3 TD learning, driven by an ACL
+  # still learning, was measured to erode the seven-LDE product (3 laps -> 0.21 laps)
+  vision: {learn_in_phase3: false}
+  ir: {learn_in_phase3: false}
+phases:
+  phase1_episodes: 24

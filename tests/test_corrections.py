@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from gui_helpers import lines_reader, need_x_tools, next_items, start_xvfb, stop, window, xdotool
+from pinned import FIXED_START, GIST_KW, START_KW
 
 import marl_attn
 from marl_attn.correctors import KeyboardCorrector, ScriptedCorrector
@@ -32,7 +33,7 @@ def _drive_fast(corrected: bool, steps: int = 120, phase: int = 2):
     env = marl_attn.parallel_env(
         "paper", phase=phase, fusion="full_observer", overrides=AHEAD,
         episode__terminate_on_collision=False, episode__laps=0, episode__max_motor_steps=steps,
-        episode__max_off_road_steps=10**6,
+        episode__max_off_road_steps=10**6, **START_KW, **GIST_KW,
     )  # fmt: skip
     env.reset(seed=0)
     if corrected:
@@ -79,7 +80,7 @@ def test_a_corrector_offering_anything_but_a_motor_action_is_an_error():
         def __call__(self, truth, sensing, proposed):
             return 7
 
-    env = marl_attn.parallel_env("paper", phase=2, corrector=Bad())
+    env = marl_attn.parallel_env("paper", phase=2, corrector=Bad(), **START_KW)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="corrector bad-corrector offered 7"):
         env.step({a: NOOP for a in env.agents})
@@ -87,7 +88,7 @@ def test_a_corrector_offering_anything_but_a_motor_action_is_an_error():
 
 
 def test_no_correction_when_the_proposed_action_is_safe():
-    env = marl_attn.parallel_env("paper", phase=2, fusion="full_observer")
+    env = marl_attn.parallel_env("paper", phase=2, fusion="full_observer", **START_KW)
     env.reset(seed=0)
     corrector = ScriptedCorrector.for_world(env.world)
     assert not corrector.danger(env.world.truth, 0), "fast on a free straight is safe"
@@ -96,7 +97,7 @@ def test_no_correction_when_the_proposed_action_is_safe():
 
 
 def test_the_runner_schedules_decaying_corrections_and_counts_them(tmp_path):
-    sc = load_scenario("paper", **{"phases.corrections.phase2": True,
+    sc = load_scenario("paper", **FIXED_START, **{"phases.corrections.phase2": True,
                                    "phases.quick.phase2_episodes": 2,
                                    "phases.phase2_min_episodes": 2,
                                    "phases.phase2_max_episodes": 2})  # fmt: skip
@@ -117,7 +118,7 @@ def _phase2(tmp_path, corrections: bool, quick: bool, episodes: int) -> dict:
     the scripted corrector on or off (the runner's schedule: asked with a probability falling
     from 1 by 1 / episodes an episode). Sums over phase 2, and the robots met: the other
     robots' places (each lap) the drive reached to within 0.1 m, passing or hitting them."""
-    sc = load_scenario("paper", **{
+    sc = load_scenario("paper", **FIXED_START, **{
         "phases.corrections.phase2": corrections, "phases.phase1_episodes": 1,
         "phases.phase2_min_episodes": episodes, "phases.phase2_max_episodes": episodes,
         "phases.quick.phase2_episodes": episodes, "phases.phase2_tolerance": 0.0,
@@ -190,7 +191,8 @@ env = marl_attn.parallel_env(
     "paper", phase=2, fusion="full_observer", render_mode="human",
     corrector=KeyboardCorrector(),
     overrides={"episode.laps": 0, "episode.max_off_road_steps": 10**6,
-               "episode.max_motor_steps": 10**6, "episode.terminate_on_collision": False},
+               "episode.max_motor_steps": 10**6, "episode.terminate_on_collision": False,
+               "robot.start.jitter": {"arc_length": 0, "lateral": 0, "heading": 0}},
 )
 env.reset(seed=0)
 fast = {"belief": np.array([1, 0, 0, 0, 0], np.float32), "expertness": np.ones(1, np.float32)}

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, render_test
+from pinned import GIST_KW, START_KW
 
 import marl_attn
 from marl_attn.render import HEIGHT, INSET_SCALE, WIDTH, camera_inset
@@ -35,6 +36,7 @@ LONG = dict(
     episode__terminate_on_collision=False,
     episode__max_off_road_steps=100000,
     episode__max_motor_steps=600,
+    **START_KW,
 )
 SCENARIOS = ("paper", "winding", "crowded")
 FAST, LEFT, RIGHT, MEDIUM, SLOW = range(5)
@@ -321,7 +323,7 @@ def test_phase2_single_agent_fusion(driver):
 
 
 def test_phase3_consultations_and_motor_steps():
-    env = marl_attn.parallel_env("paper", phase=3, **LONG)
+    env = marl_attn.parallel_env("paper", phase=3, **LONG, **GIST_KW)
     obs, infos = env.reset(seed=0)
     assert env.agents == [*LDES, "acl"], f"phase 3 agents {env.agents}"
     assert obs["acl"]["action_mask"].tolist() == GIST_ONLY, f"{obs['acl']['action_mask']}"
@@ -390,7 +392,7 @@ def test_phase3_consultations_and_motor_steps():
 
 
 def test_phase3_costs_of_every_lde():
-    env = marl_attn.parallel_env("paper", phase=3, **LONG)
+    env = marl_attn.parallel_env("paper", phase=3, **LONG, **GIST_KW)
     env.reset(seed=0)
     costs = {}
     for lde in LDES:
@@ -437,7 +439,9 @@ def test_phase3_other_gist_and_free_gist():
     r = env.step(actions_for(env, decision(FAST), CONSULT["lde_ir"]))[1]["acl"]
     assert r == -0.5, f"gist lde_ir cost {r}"
     env.close()
-    env = marl_attn.parallel_env("paper", phase=3, perception__gist_charged=False, **LONG)
+    env = marl_attn.parallel_env(
+        "paper", phase=3, perception__gist_charged=False, **LONG, **GIST_KW
+    )
     env.reset(seed=0)
     _, rewards, *_, infos = env.step(actions_for(env, decision(FAST), CONSULT["lde_mn"]))
     assert rewards["acl"] == 0.0, f"an uncharged gist cost {rewards['acl']}"
@@ -461,7 +465,7 @@ def env2():
 
 @pytest.fixture(scope="module")
 def env3():
-    env = marl_attn.parallel_env("paper", phase=3, **LONG)
+    env = marl_attn.parallel_env("paper", phase=3, **LONG, **GIST_KW)
     env.reset(seed=0)
     yield env
     env.close()
@@ -574,7 +578,9 @@ def test_truncation_ends_all_agents_together():
 
 
 def test_phase3_truncation_counts_motor_steps_only():
-    env = marl_attn.parallel_env("paper", phase=3, **{**LONG, "episode__max_motor_steps": 2})
+    env = marl_attn.parallel_env(
+        "paper", phase=3, **{**LONG, **GIST_KW, "episode__max_motor_steps": 2}
+    )
     env.reset(seed=0)
     plan = [CONSULT["lde_mn"], MOTOR + FAST, CONSULT["lde_mn"], CONSULT["lde_ir"], MOTOR + FAST]
     for i, a in enumerate(plan):
@@ -593,7 +599,7 @@ OBSTACLE_AHEAD = {"obstacles": [{"arc_length": 0.4, "lane": 0}]}
 
 def drive_fast_into_obstacle(**kw):
     env = marl_attn.parallel_env(
-        "paper", phase=2, fusion="full_observer", overrides=OBSTACLE_AHEAD, **kw
+        "paper", phase=2, fusion="full_observer", overrides=OBSTACLE_AHEAD, **START_KW, **kw
     )
     env.reset(seed=0)
     acts = actions_for(env, decision(SLOW, 9.0), full_observer=decision(FAST, 0.0))
@@ -713,7 +719,7 @@ def test_rgb_array_frame_and_inset():
 
 
 def test_rgb_array_phase3_highlights_consulted_regions():
-    env = marl_attn.parallel_env("paper", phase=3, render_mode="rgb_array", **LONG)
+    env = marl_attn.parallel_env("paper", phase=3, render_mode="rgb_array", **LONG, **GIST_KW)
     env.reset(seed=0)
     env.step(actions_for(env, decision(FAST), CONSULT["lde_mn"]))
     inset = inset_of(env.render(), env.world.sensing.classes)

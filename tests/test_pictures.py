@@ -9,6 +9,7 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.image import imread
+from pinned import FIXED_START
 
 from marl_attn import pictures
 from marl_attn.cli import main
@@ -25,7 +26,7 @@ TOL = 3  # [0..255] colour tolerance of a pixel well inside a patch
 @pytest.fixture(scope="module")
 def world():
     """The paper's world with the robot 0.4 m behind obstacle 0 (it sees road, lines, red)."""
-    w = World(load_scenario("paper", **{"robot.start.arc_length": 1.2}))
+    w = World(load_scenario("paper", **{**FIXED_START, "robot.start.arc_length": 1.2}))
     yield w
     w.close()
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pinned import START_KW
 
 import marl_attn
 from marl_attn.correctors import ScriptedCorrector
@@ -28,7 +29,7 @@ def _drive(corrector, seeds, steps=120, driver=FAST, scenario="paper", overrides
     env = marl_attn.parallel_env(
         scenario, phase=2, fusion="full_observer", corrector=corrector, overrides=overrides,
         episode__terminate_on_collision=False, episode__laps=0,
-        episode__max_motor_steps=steps, episode__max_off_road_steps=10**6,
+        episode__max_motor_steps=steps, episode__max_off_road_steps=10**6, **START_KW,
     )  # fmt: skip
     out = []
     try:
@@ -95,7 +96,7 @@ def test_a_replay_off_its_drive_episodes_or_scenario_is_one_clear_error(recorded
 def test_a_demo_replays_as_corrections_of_every_step(tmp_path):
     """The demo's executed actions (perturbations included) offered at every step drive a
     phase-2 env along the recorded drive exactly."""
-    env = marl_attn.parallel_env("paper", phase=1)
+    env = marl_attn.parallel_env("paper", phase=1, **START_KW)
     path = record_demo(env, tmp_path / "demo.npz", episodes=1, seed=5, max_steps=100)
     env.close()
     demo = load_demo(path)

@@ -136,3 +136,17 @@ def test_resume_with_other_flags_is_refused(tmp_path, quick_run):
     runner = Runner(load_scenario("paper"), out, seed=99, quick=True)
     with pytest.raises(ValueError, match="same flags"):
         runner.run(resume=True)
+
+
+def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own():
+    from marl_attn.main_job import departures
+    from marl_attn.scenario import load_scenario
+
+    ours = departures(load_scenario("paper"))
+    assert "the gist (default consultations) is lde_mn then lde_ir, not the paper's lde_mn" in ours
+    assert any(d.startswith("the vision and IR LDEs stop learning in phase 3") for d in ours)
+    paper = departures(load_scenario("paper", **{
+        "perception.gist": "lde_mn", "learner.vision.learn_in_phase3": True,
+        "learner.ir.learn_in_phase3": True,
+    }))  # fmt: skip
+    assert not any("gist" in d or "stop learning" in d for d in paper), paper

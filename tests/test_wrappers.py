@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from pinned import GIST_KW, START_KW
 
 import marl_attn
 from marl_attn.agents.factory import default_agents
@@ -18,7 +19,9 @@ STEPS = 20  # motor steps an episode at most: short episodes keep the tests fast
 
 
 def view(agent="acl", phase=3, **kw) -> SingleAgentEnv:
-    env = marl_attn.parallel_env("paper", phase=phase, episode__max_motor_steps=STEPS)
+    env = marl_attn.parallel_env(
+        "paper", phase=phase, episode__max_motor_steps=STEPS, **START_KW, **GIST_KW
+    )
     return SingleAgentEnv(env, agent, **kw)
 
 

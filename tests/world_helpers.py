@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pinned import FIXED_START
 
 from marl_attn.scenario import Scenario, load_scenario
 from marl_attn.world import epuck, scene
@@ -25,8 +26,9 @@ TOUCH = 2 * epuck.BODY_RADIUS
 
 
 def make_scenario(name: str = "paper", /, **overrides) -> Scenario:
-    """A bundled scenario (or a file) with dotted-path overrides, e.g. ``camera.renderer``."""
-    return load_scenario(name, **overrides)
+    """A bundled scenario (or a file) with dotted-path overrides, e.g. ``camera.renderer``;
+    the start pose fixed (no jitter) unless the overrides say otherwise."""
+    return load_scenario(name, **{**FIXED_START, **overrides})
 
 
 def stadium(**overrides) -> Scenario:
