@@ -15,6 +15,9 @@ import os
 import time
 from functools import partial
 
+#: every timed drive starts at the scenario's own pose: the lane keeper's actions are recorded
+#: from it and replayed (a jittered start would differ between the two passes)
+FIXED_START = {f"robot.start.jitter.{k}": 0.0 for k in ("arc_length", "lateral", "heading")}
 MODES = {
     "kinematic+analytic": {"physics.drive": "kinematic", "camera.renderer": "analytic"},
     "kinematic+pybullet": {"physics.drive": "kinematic", "camera.renderer": "pybullet"},
@@ -84,7 +87,7 @@ def bench_world(scenario: str = "paper", steps: int = 2000) -> dict:
     _one_core()
     result: dict = {"scenario": scenario, "steps": steps, "modes": {}}
     for mode, overrides in MODES.items():
-        sc = load_scenario(scenario, **overrides)
+        sc = load_scenario(scenario, **overrides, **FIXED_START)
         world = World(sc)
         try:
             if mode == "kinematic+analytic":
@@ -136,6 +139,7 @@ def bench_env(scenario: str = "paper", steps: int = 2000) -> dict:
         "episode.terminate_on_collision": False,
         "episode.max_off_road_steps": 10**9,
         "episode.max_motor_steps": 10**9,
+        **FIXED_START,
     }
     rng = np.random.default_rng(0)
     result: dict = {"scenario": scenario, "steps": steps}
