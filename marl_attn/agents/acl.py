@@ -207,7 +207,7 @@ class ACLAgent:
         return self._to_env(int(np.argmax(values)), fused)
 
     def values(self, attended, fused) -> np.ndarray:
-        """Q of every option in an attended set at a fused belief (0 where unseen)."""
+        """Q of every option in an attended set at a fused belief (the prior where unseen)."""
         ctx = self.contexts.get(self._key(attended))
         return ctx.values(np.asarray(fused)) if ctx else self._prior()
 
