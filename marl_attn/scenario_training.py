@@ -89,6 +89,9 @@ class ACLHyper(_Hyper):
     stop_prior: float | None = Field(
         None, ge=0, le=1, description="a stop's value before evidence, x -penalty"
     )
+    balance: bool | None = Field(
+        None, description="hindsight: a wrong stop costs penalty / (5 x its teacher action's share)"
+    )
     extra_sets: int | None = Field(
         None, ge=0, le=64, description="hindsight: random attended sets scored per decision"
     )

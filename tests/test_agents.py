@@ -117,6 +117,18 @@ def test_extra_sets_score_attended_sets_the_acl_never_visited():
     assert len(seen[0]) == 50 and len(seen[8]) == 64, {k: len(v) for k, v in seen.items()}
 
 
+def test_balance_weighs_a_wrong_stop_by_how_rare_the_teachers_action_is(tmp_path):
+    agent = ACLAgent(balance=True, penalty=100.0, seed=0)
+    agent.teacher_counts = np.array([80.0, 10.0, 5.0, 4.0, 1.0])  # fast is the common action
+    assert agent._penalty(0) == pytest.approx(100 / (5 * 0.8)), "a missed 'fast': 25"
+    assert agent._penalty(4) == pytest.approx(100 / (5 * 0.01)), "a missed 'slow': 2000"
+    mean = sum(agent._penalty(a) * c for a, c in enumerate(agent.teacher_counts)) / 100
+    assert mean == pytest.approx(100.0), "the same mean penalty as without balance"
+    assert ACLAgent(penalty=100.0)._penalty(4) == 100.0, "off by default"
+    back = ACLAgent.load(agent.save(tmp_path / "acl.npz"))
+    assert back.teacher_counts.tolist() == agent.teacher_counts.tolist()
+
+
 def test_acl_save_load_restores_values(tmp_path):
     rng = np.random.default_rng(2)
     agent = ACLAgent(explore_decisions=500, seed=3)

@@ -90,6 +90,7 @@ class ACLAgent:
         explore_decisions: int = 20000,
         extra_sets: int = 0,
         stop_prior: float = 0.0,
+        balance: bool = False,
         seed: int | None = 0,
     ):
         if mode not in ("hindsight", "td") or motor not in ("product", "learned"):
@@ -116,6 +117,7 @@ class ACLAgent:
             explore_decisions=explore_decisions,
             extra_sets=extra_sets,
             stop_prior=stop_prior,
+            balance=balance,
             seed=seed,
         )
         self.costs = np.asarray(costs, dtype=float)
@@ -127,6 +129,7 @@ class ACLAgent:
         self.greedy = False
         self._trace: list[tuple[int, np.ndarray]] = []  # (attended mask, fused) this decision
         self._last = None  # TD mode: (context, fused, option) awaiting its successor
+        self.teacher_counts = np.ones(N_MOTOR)  # hindsight: the teacher's actions so far
 
     @classmethod
     def for_scenario(cls, scenario, **kw) -> ACLAgent:
@@ -226,6 +229,7 @@ class ACLAgent:
             return
         beliefs = np.asarray(info["lde_beliefs"], dtype=float)
         teacher = int(np.argmax(product_of_beliefs(beliefs)))
+        self.teacher_counts[teacher] += 1
         sets = [att.astype(bool) for _, att in self._trace]
         if sets and self.config["extra_sets"] > 0:
             sets += self._extra_sets(sets[0])
@@ -255,14 +259,24 @@ class ACLAgent:
         allowed[:N_LDES] = ~att
         return float(np.max(np.where(allowed, self.values(att, fused), -np.inf)))
 
+    def _penalty(self, teacher: int) -> float:
+        """A wrong stop's cost; with ``balance`` weighted by 1 / (5 x the share of the
+        teacher's action so far): missing a rare action (a lane change) costs more than
+        missing the common one (fast on a free road), at the same mean."""
+        if not self.config["balance"]:
+            return self.penalty
+        share = self.teacher_counts[teacher] / self.teacher_counts.sum()
+        return self.penalty / (N_MOTOR * share)
+
     def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int) -> None:
         fused = self._fused(beliefs, att)
         targets: dict[int, float] = {}
+        pen = self._penalty(teacher)
         if self.motor == "product":
-            targets[N_LDES] = -self.penalty * float(int(np.argmax(fused)) != teacher)
+            targets[N_LDES] = -pen * float(int(np.argmax(fused)) != teacher)
         else:
             for m in range(N_MOTOR):
-                targets[N_LDES + m] = -self.penalty * float(m != teacher)
+                targets[N_LDES + m] = -pen * float(m != teacher)
         for i in np.flatnonzero(~att):
             nxt = att.copy()
             nxt[i] = True
@@ -301,6 +315,7 @@ class ACLAgent:
             "decisions": self.decisions,
             "rng": self.rng.bit_generator.state,
             "contexts": sorted(self.contexts),
+            "teacher_counts": self.teacher_counts.tolist(),
         }
         arrays = {}
         for key, ctx in self.contexts.items():
@@ -324,5 +339,6 @@ class ACLAgent:
                     steps = z[f"c{key}_steps"][o : o + 1]
                     c.set_state({"w": z[f"c{key}_w"][o], "P": z[f"c{key}_P"][o], "steps": steps})
         agent.decisions = meta["decisions"]
+        agent.teacher_counts = np.asarray(meta.get("teacher_counts", np.ones(N_MOTOR)), float)
         agent.rng.bit_generator.state = meta["rng"]
         return agent
