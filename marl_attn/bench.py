@@ -15,9 +15,10 @@ import os
 import time
 from functools import partial
 
-#: every timed drive starts at the scenario's own pose: the lane keeper's actions are recorded
-#: from it and replayed (a jittered start would differ between the two passes)
-FIXED_START = {f"robot.start.jitter.{k}": 0.0 for k in ("arc_length", "lateral", "heading")}
+# every timed drive starts at the scenario's own pose (FIXED_START): the lane keeper's actions
+# are recorded from it and replayed, and a jittered start would differ between the two passes
+from marl_attn.scenario import FIXED_START
+
 MODES = {
     "kinematic+analytic": {"physics.drive": "kinematic", "camera.renderer": "analytic"},
     "kinematic+pybullet": {"physics.drive": "kinematic", "camera.renderer": "pybullet"},

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from marl_attn.npz_files import meta_of, read_npz, write_npz_atomic
+from marl_attn.npz_files import check_format, meta_of, read_npz, write_npz_atomic
 
 FORMAT = "marl_attn.demo"
 VERSION = 1
@@ -205,13 +205,7 @@ def _meta(path: Path, entries: dict) -> dict:
     if "meta" not in entries:
         raise DemoError(f"{path}: not a demo file (no 'meta' entry); record one with record_demo")
     meta = meta_of(entries, path, "demo file", DemoError)
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise DemoError(f"{path}: not a demo file (format is not {FORMAT!r})")
-    if meta.get("version") != VERSION:
-        raise DemoError(
-            f"{path}: demo format version {meta.get('version')!r}, this marl_attn reads "
-            f"version {VERSION}; record it again"
-        )
+    check_format(meta, path, "demo file", FORMAT, VERSION, DemoError, "; record it again")
     missing = [k for k in _META_KEYS if k not in meta]
     if missing:
         raise DemoError(f"{path}: demo 'meta' lacks {', '.join(missing)}")

@@ -12,15 +12,16 @@ from pathlib import Path
 import numpy as np
 
 
-def write_npz_atomic(path, arrays: dict[str, np.ndarray]) -> Path:
-    """Write ``arrays`` as a compressed .npz at ``path`` via a temporary file in the same
-    directory and ``os.replace``: readers see the old file or the new one, never a part."""
+def write_npz_atomic(path, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:
+    """Write ``arrays`` as an .npz (compressed unless ``compress`` is false) at ``path`` via
+    a temporary file in the same directory and ``os.replace``: readers see the old file or the
+    new one, never a part."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
+            (np.savez_compressed if compress else np.savez)(f, **arrays)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -52,3 +53,16 @@ def meta_of(entries: dict, path: Path, kind: str, error: type[Exception]):
         return json.loads(str(entries["meta"][()]))
     except (ValueError, TypeError):
         raise error(f"{path}: not a {kind} ('meta' is not JSON)") from None
+
+
+def check_format(meta, path: Path, kind: str, fmt: str, version: int,
+                 error: type[Exception], hint: str = "") -> None:  # fmt: skip
+    """An ``error`` unless ``meta`` says format ``fmt``, version ``version`` (``hint``: what to
+    do about an old version, e.g. "; record it again")."""
+    if not isinstance(meta, dict) or meta.get("format") != fmt:
+        raise error(f"{path}: not a {kind} (format is not {fmt!r})")
+    if meta.get("version") != version:
+        raise error(
+            f"{path}: {kind.removesuffix(' file')} format version {meta.get('version')!r}, "
+            f"this marl_attn reads version {version}{hint}"
+        )

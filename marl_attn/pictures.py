@@ -447,13 +447,13 @@ def snapshot(
     Raises :class:`~marl_attn.scenario.ScenarioError` for an unusable scenario, ValueError
     for negative ``steps``, OSError if the file cannot be written.
     """
-    from marl_attn.scenario import MOTOR_ACTIONS, load_scenario
+    from marl_attn.scenario import FIXED_START, MOTOR_ACTIONS, load_scenario
     from marl_attn.world.world import World
 
     if steps < 0:
         raise ValueError(f"steps must be 0 or more, not {steps}")
     # the scenario's own start pose, not a jittered one
-    overrides = {f"robot.start.jitter.{k}": 0.0 for k in ("arc_length", "lateral", "heading")}
+    overrides = dict(FIXED_START)
     if arc_length is not None:
         overrides["robot.start.arc_length"] = arc_length
     if lane is not None:

@@ -41,7 +41,7 @@ from marl_attn.demos import (
     load_demo,
     scenario_hash,
 )
-from marl_attn.npz_files import meta_of, read_npz, write_npz_atomic
+from marl_attn.npz_files import check_format, meta_of, read_npz, write_npz_atomic
 
 FORMAT = "marl_attn.corrections"
 VERSION = 1
@@ -118,13 +118,7 @@ def load_corrections(path) -> tuple[dict, dict[str, np.ndarray]]:
     path = Path(path)
     entries = read_npz(path, "corrections file", CorrectionsError)
     meta = meta_of(entries, path, "corrections file", CorrectionsError)
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise CorrectionsError(f"{path}: not a corrections file (format is not {FORMAT!r})")
-    if meta.get("version") != VERSION:
-        raise CorrectionsError(
-            f"{path}: corrections format version {meta.get('version')!r}, this marl_attn "
-            f"reads version {VERSION}"
-        )
+    check_format(meta, path, "corrections file", FORMAT, VERSION, CorrectionsError)
     missing = [k for k in (*_ARRAYS, "xy") if k not in entries]
     missing += [f"meta.{k}" for k in ("scenario", "scenario_hash", "episodes") if k not in meta]
     if missing:

@@ -129,6 +129,10 @@ class StartJitter(_Model):
     heading: float = Field(0.0, ge=0.0, le=0.5, description="[rad] from the road's direction")
 
 
+#: Dotted overrides that start every episode at the scenario's own pose (no jitter).
+FIXED_START = {f"robot.start.jitter.{k}": 0.0 for k in StartJitter.model_fields}
+
+
 class Start(_Model):
     """The robot's start pose: on a lane's centre, heading along the road."""
 

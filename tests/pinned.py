@@ -2,11 +2,8 @@
 sets them otherwise: a fixed start pose (the bundled scenarios jitter it every episode) and
 the paper's gist, MN alone (the bundled scenarios consult MN then IR)."""
 
-FIXED_START = {
-    "robot.start.jitter.arc_length": 0.0,
-    "robot.start.jitter.lateral": 0.0,
-    "robot.start.jitter.heading": 0.0,
-}
+from marl_attn.scenario import FIXED_START  # noqa: F401 (the tests import it from here)
+
 PAPER_GIST = {"perception.gist": "lde_mn"}
 
 

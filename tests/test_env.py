@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from gui_helpers import start_xvfb, stop
 from pettingzoo.test import api_test, parallel_api_test, render_test
 from pinned import GIST_KW, START_KW
 
@@ -758,13 +759,6 @@ HUMAN = textwrap.dedent(
 )
 
 
-def free_display() -> int:
-    for n in range(90, 400):
-        if not os.path.exists(f"/tmp/.X{n}-lock") and not os.path.exists(f"/tmp/.X11-unix/X{n}"):
-            return n
-    raise AssertionError("no free X display number in :90 .. :399")
-
-
 def test_human_render_under_xvfb():
     xvfb = shutil.which("Xvfb")
     if xvfb is None:
@@ -772,19 +766,9 @@ def test_human_render_under_xvfb():
         if os.environ.get("CI"):
             pytest.fail("install Debian's xvfb (apt-get install -y xvfb)")
         pytest.skip("the human render mode needs Xvfb: install Debian's xvfb")
-    n = free_display()
-    server = subprocess.Popen(
-        [xvfb, f":{n}", "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    server, display = start_xvfb(time.time() + 10.0)
     try:
-        deadline = time.monotonic() + 10.0
-        while not os.path.exists(f"/tmp/.X11-unix/X{n}"):
-            assert server.poll() is None, f"Xvfb :{n} exited with {server.returncode}"
-            assert time.monotonic() < deadline, f"Xvfb :{n} did not start in 10 s"
-            time.sleep(0.05)
-        env = {**os.environ, "DISPLAY": f":{n}"}
+        env = {**os.environ, "DISPLAY": display}
         env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
         run = subprocess.run(
             [sys.executable, "-c", HUMAN],
@@ -803,9 +787,4 @@ def test_human_render_under_xvfb():
         assert gui == "True", f"connection method {method}, expected pybullet.GUI (1)"
         assert steps == "5", f"{steps} world steps after 5 env steps"
     finally:
-        server.terminate()
-        try:
-            server.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
+        stop(server)

@@ -93,6 +93,7 @@ class ACLAgent:
         balance: bool = False,
         seed: int | None = 0,
     ):
+        config = dict(locals())
         if mode not in ("hindsight", "td") or motor not in ("product", "learned"):
             raise ValueError(
                 f"ACL mode must be 'hindsight' or 'td' and motor 'product' or 'learned'; "
@@ -100,26 +101,9 @@ class ACLAgent:
             )
         if len(costs) != N_LDES:
             raise ValueError(f"costs must give {N_LDES} numbers (MN .. IR), got {len(costs)}")
-        self.config = dict(
-            costs=[float(c) for c in costs],
-            mode=mode,
-            motor=motor,
-            penalty=penalty,
-            gamma=gamma,
-            gamma_mental=gamma_mental,
-            k_max=k_max,
-            sigma0=sigma0,
-            p0=p0,
-            q=q,
-            r_var=r_var,
-            epsilon_start=epsilon_start,
-            epsilon_end=epsilon_end,
-            explore_decisions=explore_decisions,
-            extra_sets=extra_sets,
-            stop_prior=stop_prior,
-            balance=balance,
-            seed=seed,
-        )
+        # every argument, as given (the agent file stores it; load() passes it back)
+        self.config = {k: v for k, v in config.items() if k not in ("self", "__class__")}
+        self.config["costs"] = [float(c) for c in costs]
         self.costs = np.asarray(costs, dtype=float)
         self.mode, self.motor, self.penalty = mode, motor, penalty
         self.n_options = N_LDES + (1 if motor == "product" else N_MOTOR)

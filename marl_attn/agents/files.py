@@ -3,28 +3,19 @@
 from __future__ import annotations
 
 import json
-import os
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-
-def save_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` to a temporary file beside ``path``, then rename it over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+from marl_attn.npz_files import write_npz_atomic
 
 
 def save_agent_file(path, meta: dict, arrays: dict[str, np.ndarray]) -> Path:
     """``arrays`` and the JSON ``meta`` (with its ``format``) into ``path``, atomically."""
     path = Path(path)
-    save_npz_atomic(path, {**arrays, "meta": np.frombuffer(json.dumps(meta).encode(), np.uint8)})
+    meta_bytes = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+    write_npz_atomic(path, {**arrays, "meta": meta_bytes}, compress=False)
     return path
 
 
