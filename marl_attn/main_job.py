@@ -49,6 +49,14 @@ def departures(scenario) -> list[str]:
             f"the {' and '.join(frozen)} LDEs stop learning in phase 3 (the paper's keep "
             "learning; learner.vision/ir.learn_in_phase3: true)"
         )
+    labels = scenario.phases.advisor_labels
+    if labels:
+        which = " and ".join(str(x) for x in sorted(labels))
+        out.append(
+            f"the advisor labels every motor step of phase {which} without driving, and the "
+            "learning LDEs imitate its labels at the states the fusion or the ACL reach "
+            "(DAgger); the paper's advisor drives in phase 1 only"
+        )
     if scenario.phases.phase2_fusion != "max_expertness":
         out.append(f"phase 2 fuses by {scenario.phases.phase2_fusion}, not the max rule")
     return out

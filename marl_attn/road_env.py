@@ -77,6 +77,13 @@ returns a motor action 0..4 or None. An offered action runs in place of the fuse
 cost); infos say `chosen_by: advisor` and `corrected: True`, and every agent learns from the
 executed action.
 
+## Labels (phases 2 and 3, `phases.advisor_labels`)
+In the phases listed there, the advisor is asked at every motor step what it would do, and
+its answer is infos' `advisor_action` (None otherwise; a correction's offer takes its
+place): a label, not a drive. The LDEs that learn imitate it at the states the fusion or
+the ACL reach, not only at the advisor's own (DAgger, Ross, Gordon and Bagnell 2011).
+Evaluation turns the labels off.
+
 ## Rewards
 Motor reward (all live agents, on motor steps): at most 0, by priority collision, off road,
 bad view, speed (see `marl_attn.task`). The ACL's reward on a consultation step is that
@@ -191,6 +198,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self._lde_beliefs = None
         self._advice = None
         self.advisor_noise = self.scenario.phases.advisor_noise
+        #: phases (2, 3) in which the advisor labels every motor step without driving
+        self.advisor_labels = frozenset(self.scenario.phases.advisor_labels)
         self._noise_rng = np.random.default_rng(self._seed)
         self.last_info: dict = {}
 
@@ -320,12 +329,14 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if self.phase == 1:
             return motor, chosen_by, False
         self._advice = None
+        w = self.world
+        if self.phase in self.advisor_labels:  # DAgger: a label of the state, not a drive
+            self._advice = fz.advise(self.advisor, w.truth, w.sensing)
         if self.corrector is None:
             return motor, chosen_by, False
         p = self.correction_probability
         if p <= 0.0 or (p < 1.0 and self._noise_rng.random() >= p):
             return motor, chosen_by, False
-        w = self.world
         offer = self.corrector(w.truth, w.sensing, motor)
         if offer is None:
             return motor, chosen_by, False

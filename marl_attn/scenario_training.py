@@ -75,6 +75,11 @@ class ACLHyper(_Hyper):
     motor: Literal["product", "learned"] | None = Field(
         None, description="motor action: argmax of the consulted beliefs' product, or learned"
     )
+    state: Literal["fused", "beliefs"] | None = Field(
+        None,
+        description="inside an attended set: the fused belief of the consulted LDEs (5 "
+        "numbers) or their beliefs side by side (5 per consulted LDE)",
+    )
     penalty: float | None = Field(None, ge=0, description="hindsight: a wrong stop's cost")
     gamma: float | None = Field(None, ge=0, le=1, description="discount across motor steps")
     gamma_mental: float | None = Field(None, ge=0, le=1, description="across consultations")
@@ -146,6 +151,12 @@ class Phases(_Model):
         le=1.0,
         description="phase 1: probability that a random motor action runs instead of the "
         "advisor's, so that the learners see how the advisor recovers",
+    )
+    advisor_labels: list[Literal[2, 3]] = Field(
+        [],
+        description="phases in which the advisor labels every motor step without driving "
+        "(infos' advisor_action; learning LDEs imitate it at the states the fusion or the "
+        "ACL reach: DAgger, a departure from the paper)",
     )
     phase2_fusion: Literal["max_expertness", "product"] = Field(
         "max_expertness", description="the fusion rule of phase 2 (the paper's: max)"

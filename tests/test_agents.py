@@ -81,6 +81,22 @@ def test_acl_learns_whom_to_consult(mode):
     assert counts["B"] == pytest.approx(2.0, abs=0.1), f"{mode}: {counts} (B needs one more look)"
 
 
+def test_an_acl_on_the_consulted_beliefs_side_by_side_learns_whom_to_consult(tmp_path):
+    """``state="beliefs"``: inside an attended set the state is the consulted beliefs, 5
+    numbers each (eq. 6 without the null rows), not their product."""
+    rng = np.random.default_rng(0)
+    agent = ACLAgent(state="beliefs", explore_decisions=3000, seed=0)
+    _run(agent, 5000, rng, learn=True, td=False)
+    dims = {bin(k).count("1"): ctx.mix.dim for k, ctx in agent.contexts.items()}
+    assert all(d == 5 * n for n, d in dims.items()), f"attended LDEs -> state size: {dims}"
+    back = ACLAgent.load(agent.save(tmp_path / "acl.npz"))
+    back.greedy = agent.greedy = True
+    counts, acc = _run(back, 1000, rng, learn=False, td=False)
+    assert acc >= 0.95, f"accuracy {acc:.3f}"
+    assert counts["A"] == pytest.approx(1.0, abs=0.05), f"{counts} (A needs the gist only)"
+    assert counts["B"] == pytest.approx(2.0, abs=0.1), f"{counts} (B needs one more look)"
+
+
 def test_an_untrained_acl_does_not_already_stop_at_the_gist():
     rng = np.random.default_rng(1)
     fresh = ACLAgent(seed=1)
@@ -150,6 +166,8 @@ def test_acl_save_load_restores_values(tmp_path):
 def test_acl_rejects_bad_configuration():
     with pytest.raises(ValueError, match="mode"):
         ACLAgent(mode="oracle")
+    with pytest.raises(ValueError, match="state='concat'"):
+        ACLAgent(state="concat")
     with pytest.raises(ValueError, match="7 numbers"):
         ACLAgent(costs=(-1.0, -2.0))
 

@@ -262,6 +262,35 @@ def test_phase1_perturbations_run_random_actions_and_keep_the_advisors_label():
     assert labelled == 100, "every phase-1 motor step carries the advisor's label"
 
 
+@pytest.mark.parametrize("phase", [2, 3])
+def test_advisor_labels_in_phases_2_and_3_label_without_driving(phase):
+    from marl_attn.advisors import ScriptedAdvisor
+
+    def run(labels):
+        env = marl_attn.parallel_env(
+            "paper", phase=phase, phases__advisor_labels=labels, fusion="full_observer",
+            perception__gist=None,
+            **START_KW,
+        )  # fmt: skip
+        env.reset(seed=0)
+        twin = ScriptedAdvisor.for_world(env.world)  # the same advisor, asked the same states
+        out = []
+        while len(out) < 30:
+            want = twin(env.world.truth, env.world.sensing)
+            acts = actions_for(env, decision(SLOW), MOTOR + SLOW)
+            _, _, _, _, infos = env.step(acts)
+            info = infos[LDES[0]]
+            assert info["motor_step"] and info["motor_action"] == SLOW, f"{info['chosen_by']}"
+            out.append((info["advisor_action"], want))
+        env.close()
+        return out
+
+    labelled = run([phase])
+    assert all(label == want for label, want in labelled), f"labels {labelled}"
+    assert sum(label != SLOW for label, _ in labelled) >= 20, f"labels {labelled}"
+    assert {label for label, _ in run([])} == {None}, "labels without advisor_labels"
+
+
 def test_phase1_any_advisor_callable_drives():
     env = marl_attn.parallel_env("paper", phase=1, advisor=lambda truth, sensing: MEDIUM)
     env.reset(seed=0)

@@ -2,9 +2,10 @@
 
 State (the paper's eq. 6, a union of subspaces, one per attended set): the attended set is a
 discrete context, and inside it the normalised product of the consulted LDEs' beliefs (5
-numbers) is the continuous part. Each context has its own Gaussian soft partition
-(:class:`~marl_attn.agents.mixture.Mixture`) and one Kalman regression of the option value
-over its responsibilities per option. Options: consult LDE i (0-6), or act: with
+numbers) is the continuous part (with ``state="beliefs"``, the consulted beliefs side by
+side instead, 5 numbers each: eq. 6 without its null rows). Each context has its own
+Gaussian soft partition (:class:`~marl_attn.agents.mixture.Mixture`) and one Kalman
+regression of the option value over its responsibilities per option. Options: consult LDE i (0-6), or act: with
 ``motor="product"`` one ``stop`` option whose motor action is the argmax of the product of the
 consulted beliefs; with ``motor="learned"`` the five motor actions as options of their own.
 Every max over options is taken over the allowed ones only (the env's action mask).
@@ -47,11 +48,11 @@ PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
 
 
 class _Context:
-    """One attended set: a soft partition of the fused belief and a value per option."""
+    """One attended set: a soft partition of its state and a value per option."""
 
-    def __init__(self, prior: np.ndarray, k_max: int, sigma0: float, p0: float, q: float,
-                 r: float):  # fmt: skip
-        self.mix = Mixture(N_MOTOR, k_max=k_max, sigma0=sigma0)
+    def __init__(self, dim: int, prior: np.ndarray, k_max: int, sigma0: float, p0: float,
+                 q: float, r: float):  # fmt: skip
+        self.mix = Mixture(dim, k_max=k_max, sigma0=sigma0)
         self.prior = prior  # each option's value before any evidence
         self.q = [KalmanCritic(k_max, gamma=0.0, p0=p0, q=q, r_var=r) for _ in prior]
 
@@ -91,13 +92,15 @@ class ACLAgent:
         extra_sets: int = 0,
         stop_prior: float = 0.0,
         balance: bool = False,
+        state: str = "fused",
         seed: int | None = 0,
     ):
         config = dict(locals())
-        if mode not in ("hindsight", "td") or motor not in ("product", "learned"):
+        if (mode not in ("hindsight", "td") or motor not in ("product", "learned")
+                or state not in ("fused", "beliefs")):  # fmt: skip
             raise ValueError(
-                f"ACL mode must be 'hindsight' or 'td' and motor 'product' or 'learned'; "
-                f"got mode={mode!r}, motor={motor!r}"
+                f"ACL mode must be 'hindsight' or 'td', motor 'product' or 'learned' and state "
+                f"'fused' or 'beliefs'; got mode={mode!r}, motor={motor!r}, state={state!r}"
             )
         if len(costs) != N_LDES:
             raise ValueError(f"costs must give {N_LDES} numbers (MN .. IR), got {len(costs)}")
@@ -137,9 +140,11 @@ class ACLAgent:
         ctx = self.contexts.get(key)
         if ctx is None:
             cfg = self.config
+            dim = N_MOTOR * (bin(key).count("1") if cfg["state"] == "beliefs" else 1)
             ctx = _Context(
-                self._prior(), cfg["k_max"], cfg["sigma0"], cfg["p0"], cfg["q"], cfg["r_var"]
-            )
+                max(dim, N_MOTOR), self._prior(), cfg["k_max"], cfg["sigma0"], cfg["p0"],
+                cfg["q"], cfg["r_var"],
+            )  # fmt: skip
             self.contexts[key] = ctx
         return ctx
 
@@ -153,6 +158,15 @@ class ACLAgent:
         if len(rows) == 0:
             return np.full(N_MOTOR, 1.0 / N_MOTOR)
         return product_of_beliefs(rows)
+
+    def features(self, beliefs: np.ndarray, attended) -> np.ndarray:
+        """The continuous state inside an attended set's context: the normalised product of
+        the consulted beliefs (``state="fused"``), or those beliefs side by side, in LDE
+        order (``state="beliefs"``: the paper's eq. 6 without the null rows)."""
+        if self.config["state"] == "fused":
+            return self._fused(beliefs, attended)
+        rows = np.asarray(beliefs, dtype=float)[np.asarray(attended, dtype=bool)]
+        return rows.reshape(-1) if len(rows) else np.full(N_MOTOR, 1.0 / N_MOTOR)
 
     def _allowed(self, env_mask: np.ndarray) -> np.ndarray:
         """Allowed options from the env's 12-action mask."""
@@ -189,14 +203,16 @@ class ACLAgent:
             return self._to_env(int(self.rng.choice(opts)), fused)
         key = self._key(attended)
         ctx = self.contexts.get(key)
-        values = ctx.values(fused) if ctx is not None else self._prior()
+        x = self.features(observation["observation"], attended)
+        values = ctx.values(x) if ctx is not None else self._prior()
         values = np.where(allowed, values, -np.inf)
         return self._to_env(int(np.argmax(values)), fused)
 
-    def values(self, attended, fused) -> np.ndarray:
-        """Q of every option in an attended set at a fused belief (the prior where unseen)."""
+    def values(self, attended, x) -> np.ndarray:
+        """Q of every option in an attended set at its state ``x`` (:meth:`features`; with
+        ``state="fused"`` the fused belief), the prior where unseen."""
         ctx = self.contexts.get(self._key(attended))
-        return ctx.values(np.asarray(fused)) if ctx else self._prior()
+        return ctx.values(np.asarray(x)) if ctx else self._prior()
 
     # -- learning ------------------------------------------------------------------------
     def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
@@ -238,10 +254,10 @@ class ACLAgent:
 
     def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray) -> float:
         """max over the options allowed in attended set ``att`` of its current Q."""
-        fused = self._fused(beliefs, att)
         allowed = np.ones(self.n_options, dtype=bool)
         allowed[:N_LDES] = ~att
-        return float(np.max(np.where(allowed, self.values(att, fused), -np.inf)))
+        x = self.features(beliefs, att)
+        return float(np.max(np.where(allowed, self.values(att, x), -np.inf)))
 
     def _penalty(self, teacher: int) -> float:
         """A wrong stop's cost; with ``balance`` weighted by 1 / (5 x the share of the
@@ -265,28 +281,28 @@ class ACLAgent:
             nxt = att.copy()
             nxt[i] = True
             targets[int(i)] = self.costs[i] + self._max_allowed(nxt, beliefs)
-        self._context(self._key(att)).regress(fused, targets)
+        self._context(self._key(att)).regress(self.features(beliefs, att), targets)
 
     def _learn_td(self, obs, action: int, reward, next_obs, terminated, info) -> None:
         attended = np.asarray(obs["attended"])
         if not np.asarray(obs["action_mask"])[N_LDES:].any():
             return  # the forced gist: no choice was made
-        fused = self._fused(obs["observation"], attended)
+        x = self.features(obs["observation"], attended)
         option = self._option_of(action)
         motor = bool(info.get("motor_step"))
         if terminated:
             target = float(reward)
         else:
             n_att = np.asarray(next_obs["attended"])
-            n_fused = self._fused(next_obs["observation"], n_att)
+            n_x = self.features(next_obs["observation"], n_att)
             n_allowed = self._allowed(np.asarray(next_obs["action_mask"]))
             if not n_allowed[N_LDES:].any():  # the next state is within the forced gist
                 n_allowed = np.ones(self.n_options, dtype=bool)
                 n_allowed[:N_LDES] = ~n_att.astype(bool)
-            v = np.where(n_allowed, self.values(n_att, n_fused), -np.inf).max()
+            v = np.where(n_allowed, self.values(n_att, n_x), -np.inf).max()
             gamma = self.config["gamma"] if motor else self.config["gamma_mental"]
             target = float(reward) + gamma * float(v)
-        self._context(self._key(attended)).regress(fused, {option: target})
+        self._context(self._key(attended)).regress(x, {option: target})
         if motor:
             self.decisions += 1
 
