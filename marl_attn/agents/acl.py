@@ -6,8 +6,9 @@ numbers) is the continuous part (with ``state="beliefs"``, the consulted beliefs
 side instead, 5 numbers each: eq. 6 without its null rows). Each context has its own
 Gaussian soft partition (:class:`~marl_attn.agents.mixture.Mixture`) and one Kalman
 regression of the option value over its responsibilities per option. Options: consult
-LDE i (0-6), or act: with ``motor="product"`` one ``stop`` option whose motor action is the argmax of the product of the
-consulted beliefs; with ``motor="learned"`` the five motor actions as options of their own.
+LDE i (0-6), or act: with ``motor="product"`` one ``stop`` option whose motor action is the
+argmax of the product of the consulted beliefs; with ``motor="learned"`` the five motor
+actions as options of their own.
 Every max over options is taken over the allowed ones only (the env's action mask).
 
 Learning (``mode``):
