@@ -66,9 +66,10 @@ def _count(table: dict, situation: str, lde: str) -> None:
     row[lde] = row.get(lde, 0) + 1
 
 
-def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None,
+def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
                 max_motor_steps: int | None = None) -> EpisodeStats:  # fmt: skip
-    """Play one episode; ``agents`` maps every live agent id to a policy. ``max_motor_steps``
+    """Play one episode; ``agents`` maps every live agent id to a policy; ``learn``: True
+    (every agent learns), False, or the ids of the agents that learn. ``max_motor_steps``
     cuts it after that many motor steps (``end`` is then ``"cut"``; None: the env ends it)."""
     options = {"phase": phase} if phase is not None else None
     obs, infos = env.reset(seed=seed, options=options)
@@ -85,7 +86,7 @@ def run_episode(env, agents: dict, seed: int, learn: bool = True, phase=None,
         nobs, rewards, terms, truncs, infos = env.step(actions)
         info = infos[live[0]]
         if learn:
-            for a in live:
+            for a in live if learn is True else [a for a in live if a in learn]:
                 agents[a].learn(obs[a], actions[a], rewards[a], nobs[a], terms[a], truncs[a],
                                 infos[a])  # fmt: skip
         stats.decision_steps += 1

@@ -49,6 +49,11 @@ def departures(scenario) -> list[str]:
             f"the {' and '.join(frozen)} LDEs stop learning in phase 3 (the paper's keep "
             "learning; learner.vision/ir.learn_in_phase3: true)"
         )
+    if scenario.phases.phase2_max_episodes == 0:
+        out.append(
+            "there is no phase 2 (phases.phase2_max_episodes: 0; the paper's trains the LDEs "
+            "under the max-expertness fusion between the advisor and the ACL)"
+        )
     labels = scenario.phases.advisor_labels
     if labels:
         which = " and ".join(str(x) for x in sorted(labels))

@@ -170,6 +170,12 @@ class Phases(_Model):
         "differs from the previous one's by less than this",
     )
     phase3_episodes: int = Field(20, ge=0, description="episodes in which the ACL drives")
+    phase3_lde_episodes: int | None = Field(
+        None,
+        ge=0,
+        description="the LDEs learn in the first this many phase-3 episodes only (null: in "
+        "all), so that the ACL ends its training on the LDEs it is evaluated with",
+    )
     evaluation_episodes: int = Field(5, ge=1, description="greedy episodes per policy")
     checkpoint_every: int = Field(5, ge=1, description="checkpoint every this many episodes")
     fixed_consultations: list[

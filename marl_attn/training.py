@@ -143,7 +143,7 @@ class Runner:
             stats = self._replay_demo(k)
         else:
             stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
-                                learn=True, phase=phase)  # fmt: skip
+                                learn=self._learners(phase, k), phase=phase)  # fmt: skip
         self._record(stats, k)
         st["episode"] = k + 1
         if phase == 2:
@@ -206,6 +206,14 @@ class Runner:
             st["phase"] += 1
             st["episode"] = 0
         self.checkpoint()
+
+    def _learners(self, phase: int, episode: int):
+        """Who learns in this episode: everyone (True), or only the ACL once phase 3 is
+        past ``phases.phase3_lde_episodes``."""
+        n = self.scenario.phases.phase3_lde_episodes
+        if phase == 3 and n is not None and episode >= n:
+            return {"acl"}
+        return True
 
     def _live(self, phase: int) -> dict:
         ids = (*LDES, "full_observer") if phase < 3 else (*LDES, "acl")

@@ -41,15 +41,20 @@ physics:
   time_step: 0.004166666666666667
   control_period: 0.2
 # This project's recipe (measured in issue 5; every run's report lists these departures from
-# the paper). The paper's own variant: --set perception.gist=lde_mn
-# --set learner.vision.learn_in_phase3=true --set learner.ir.learn_in_phase3=true
-perception:
-  # the gist: MN then IR each decision (IR is cheap and shows what MN cannot: a robot close)
-  gist: [lde_mn, lde_ir]
+# the paper). The paper's own variant: --set phases.advisor_labels=[]
+# --set phases.phase2_min_episodes=1 --set phases.phase2_max_episodes=4
 learner:
-  # the LDEs keep what phases 1 and 2 taught them: phase-3 TD learning, driven by an ACL
-  # still learning, was measured to erode the seven-LDE product (3 laps -> 0.21 laps)
-  vision: {learn_in_phase3: false}
-  ir: {learn_in_phase3: false}
+  # larger partitions for the LDEs (120 components by default): with 40 phase-1 episodes the
+  # seven-LDE product drives as well as the full observer
+  vision: {k_max: 300}
+  ir: {k_max: 300}
 phases:
-  phase1_episodes: 24
+  phase1_episodes: 40
+  # no phase 2: the max-expertness fusion drives off the road within steps, and its TD
+  # learning was measured to erode the seven-LDE product (2.85 -> 1.55 laps)
+  phase2_min_episodes: 0
+  phase2_max_episodes: 0
+  # phase 3 trains the task and the attention concurrently: the LDEs keep learning (the
+  # paper's way), from the advisor's labels of the states the ACL drives into (DAgger)
+  advisor_labels: [3]
+  phase3_episodes: 40

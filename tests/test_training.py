@@ -143,10 +143,45 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     from marl_attn.scenario import load_scenario
 
     ours = departures(load_scenario("paper"))
-    assert "the gist (default consultations) is lde_mn then lde_ir, not the paper's lde_mn" in ours
-    assert any(d.startswith("the vision and IR LDEs stop learning in phase 3") for d in ours)
+    assert any(d.startswith("there is no phase 2 (phases.phase2_max_episodes: 0") for d in ours)
+    assert any(d.startswith("the advisor labels every motor step of phase 3 without") for d in ours)
+    assert not any("gist" in d or "stop learning" in d for d in ours), ours
     paper = departures(load_scenario("paper", **{
-        "perception.gist": "lde_mn", "learner.vision.learn_in_phase3": True,
-        "learner.ir.learn_in_phase3": True,
+        "phases.advisor_labels": [], "phases.phase2_min_episodes": 1,
+        "phases.phase2_max_episodes": 4,
     }))  # fmt: skip
-    assert not any("gist" in d or "stop learning" in d for d in paper), paper
+    assert not any("phase 2" in d or "labels" in d for d in paper), paper
+    frozen = departures(load_scenario("paper", **{
+        "perception.gist": ["lde_mn", "lde_ir"], "learner.vision.learn_in_phase3": False,
+    }))  # fmt: skip
+    gist = "the gist (default consultations) is lde_mn then lde_ir, not the paper's lde_mn"
+    assert gist in frozen, frozen
+    assert any(d.startswith("the vision LDEs stop learning in phase 3") for d in frozen), frozen
+
+
+def test_the_ldes_stop_learning_after_phase3_lde_episodes_and_the_acl_goes_on(tmp_path):
+    sc = load_scenario("paper", **{
+        "phases.phase3_lde_episodes": 1, "phases.quick.phase3_episodes": 3,
+        "phases.checkpoint_every": 1,
+    })  # fmt: skip
+    run = tmp_path / "r"
+    runner = Runner(sc, run, seed=0, quick=True)
+    runner.run(pause_at=3)
+    files = {}
+
+    def snapshot(tag):
+        files[tag] = {p.name: p.read_bytes() for p in (run / "checkpoint").glob("*.npz")}
+
+    snapshot("phase 3 begins")
+    Runner(sc, run, seed=0, quick=True).run(resume=True, episodes=1)
+    snapshot("after 1")
+    Runner(sc, run, seed=0, quick=True).run(resume=True)
+    snapshot("after 3")
+    ldes = [f"lde_{r}.npz" for r in ("mn", "ln", "rn", "mf", "lf", "rf", "ir")]
+    learnt = [n for n in ldes if files["after 1"][n] != files["phase 3 begins"][n]]
+    assert len(learnt) >= 5, f"in the first phase-3 episode only {learnt} learned"
+    moved = [n for n in ldes if files["after 3"][n] != files["after 1"][n]]
+    assert moved == [], f"{moved} learned after phases.phase3_lde_episodes"
+    assert files["after 3"]["acl.npz"] != files["after 1"]["acl.npz"], "the ACL kept learning"
+    p3 = [m for m in read_metrics(run) if m["phase"] == 3]
+    assert len(p3) == 3 and all(m["motor_steps"] > 0 for m in p3), p3
