@@ -54,6 +54,7 @@ EXAMPLES: dict[str, Any] = {
     "episode.max_motor_steps": 3000,
     "seed": 7,
     "phases.fixed_consultations": ["lde_mn", "lde_ir"],
+    "phases.phase3_lde_episodes": 30,
 }
 
 #: Learner sections and how their null fields are filled in (marl_attn.agents).

@@ -268,7 +268,8 @@ def test_default_agents_take_the_scenarios_learner_section():
         **{"learner.vision.sigma0": 0.03, "learner.ir.k_max": 50, "learner.acl.mode": "td"},
     )
     agents = default_agents(sc, seed=4)
-    assert agents["lde_mn"].learner.p.sigma0 == 0.03 and agents["lde_rf"].learner.p.k_max == 120
+    # 300: the bundled recipe's learner.vision.k_max (the agents' own default is 120)
+    assert agents["lde_mn"].learner.p.sigma0 == 0.03 and agents["lde_rf"].learner.p.k_max == 300
     assert agents["lde_ir"].learner.p.k_max == 50 and agents["lde_ir"].learner.dim == 8
     assert agents["full_observer"].learner.dim == 32 and agents["acl"].mode == "td"
     assert agents["acl"].costs.tolist() == [-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5]
