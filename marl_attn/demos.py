@@ -55,6 +55,18 @@ def scenario_hash(scenario) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def recording_meta(fmt: str, version: int, scenario) -> dict:
+    """The head of a recording's ``meta`` (demos, corrections): its format and version, and
+    the scenario it was recorded on (in full, its hash and its name)."""
+    return {
+        "format": fmt,
+        "version": version,
+        "scenario": scenario.model_dump(mode="json"),
+        "scenario_hash": scenario_hash(scenario),
+        "scenario_name": scenario.name,
+    }
+
+
 # -- recording -------------------------------------------------------------------------------
 def record_demo(env, path, episodes: int = 1, seed: int = 0, max_steps: int | None = None):
     """Drive ``env`` (a phase-1 :class:`marl_attn.road_env.RoadParallelEnv`) for ``episodes``
@@ -73,11 +85,7 @@ def record_demo(env, path, episodes: int = 1, seed: int = 0, max_steps: int | No
     for k in range(episodes):
         _record_episode(env, rec, seed + k, max_steps)
     meta = {
-        "format": FORMAT,
-        "version": VERSION,
-        "scenario": env.scenario.model_dump(mode="json"),
-        "scenario_hash": scenario_hash(env.scenario),
-        "scenario_name": env.scenario.name,
+        **recording_meta(FORMAT, VERSION, env.scenario),
         "seed": seed,
         "seeds": [seed + k for k in range(episodes)],
         "agents": rec.agents,

@@ -39,7 +39,7 @@ from marl_attn.demos import (
     DemoError,
     check_recorded_scenario,
     load_demo,
-    scenario_hash,
+    recording_meta,
 )
 from marl_attn.npz_files import check_format, meta_of, read_npz, write_npz_atomic
 
@@ -96,11 +96,7 @@ class CorrectionRecorder:
         n = len(seeds)
         rows = [r for r in self.rows if r[0] < n]
         meta = {
-            "format": FORMAT,
-            "version": VERSION,
-            "scenario": self.scenario.model_dump(mode="json"),
-            "scenario_hash": scenario_hash(self.scenario),
-            "scenario_name": self.scenario.name,
+            **recording_meta(FORMAT, VERSION, self.scenario),
             "corrector": self.name,
             "episodes": n,
             "seeds": [None if s is None else int(s) for s in seeds],

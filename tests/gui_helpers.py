@@ -8,8 +8,10 @@ import queue
 import select
 import shutil
 import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -75,6 +77,18 @@ def window(display: str, deadline: float) -> str:
             return found.stdout.split()[0]
         time.sleep(0.2)
     raise AssertionError("no PyBullet window ('Bullet') appeared on the virtual display")
+
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def gui_child(display: str, args: list[str], cwd=REPO, stderr=subprocess.DEVNULL):
+    """(env, child): ``python ARGS`` on ``display`` with this checkout on its path, its
+    printed lines piped as text (``stderr`` too when given ``subprocess.PIPE``)."""
+    env = {**os.environ, "DISPLAY": display, "PYTHONPATH": str(REPO)}
+    child = subprocess.Popen([sys.executable, *args], cwd=cwd, env=env,
+                             stdout=subprocess.PIPE, stderr=stderr, text=True)  # fmt: skip
+    return env, child
 
 
 def xdotool(env: dict, *args: str) -> None:

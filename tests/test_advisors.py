@@ -4,16 +4,22 @@ keyboard for real (Xvfb + xdotool), recorded demos and their replay, and the err
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from gui_helpers import lines_reader, need_x_tools, next_items, start_xvfb, stop, window, xdotool
+from gui_helpers import (
+    gui_child,
+    lines_reader,
+    need_x_tools,
+    next_items,
+    start_xvfb,
+    stop,
+    window,
+    xdotool,
+)
 
 import marl_attn
 from marl_attn.advisors import DrivingParams, KeyboardAdvisor, ScriptedAdvisor
@@ -171,11 +177,7 @@ def test_keyboard_advisor_follows_keys_sent_to_the_gui():
     xvfb = child = None
     try:
         xvfb, display = start_xvfb(deadline)
-        env = {**os.environ, "DISPLAY": display, "PYTHONPATH": str(REPO)}
-        child = subprocess.Popen(
-            [sys.executable, "-c", KEYBOARD_CHILD], cwd=REPO, env=env,
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        )  # fmt: skip
+        env, child = gui_child(display, ["-c", KEYBOARD_CHILD])
         q = lines_reader(child, "ACTION", lambda rest: int(rest[0]))
         first = next_items(q, 5, deadline)
         assert first == [MEDIUM] * 5, f"before any key the initial action (medium) holds: {first}"

@@ -5,15 +5,20 @@ corrector for real (Xvfb + xdotool)."""
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-from gui_helpers import lines_reader, need_x_tools, next_items, start_xvfb, stop, window, xdotool
+from gui_helpers import (
+    gui_child,
+    lines_reader,
+    need_x_tools,
+    next_items,
+    start_xvfb,
+    stop,
+    window,
+    xdotool,
+)
 from pinned import FIXED_START, GIST_KW, START_KW
 
 import marl_attn
@@ -21,8 +26,6 @@ from marl_attn.correctors import KeyboardCorrector, ScriptedCorrector
 from marl_attn.scenario import load_scenario
 from marl_attn.training import Runner, read_metrics
 from marl_attn.world.track import Track, TrackSpec
-
-REPO = Path(__file__).resolve().parent.parent
 
 FAST = {"belief": np.array([1, 0, 0, 0, 0], np.float32), "expertness": np.ones(1, np.float32)}
 NOOP = {"belief": np.full(5, 0.2, np.float32), "expertness": np.zeros(1, np.float32)}
@@ -226,11 +229,7 @@ def test_keyboard_corrector_offers_the_key_held_down_and_nothing_else():
     fused = (0, "full_observer", 0)
     try:
         xvfb, display = start_xvfb(deadline)
-        env = {**os.environ, "DISPLAY": display, "PYTHONPATH": str(REPO)}
-        child = subprocess.Popen(
-            [sys.executable, "-c", KEYBOARD_CORRECTOR_CHILD], cwd=REPO, env=env,
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-        )  # fmt: skip
+        env, child = gui_child(display, ["-c", KEYBOARD_CORRECTOR_CHILD])
         q = lines_reader(child, "STEP", lambda r: (int(r[0]), r[1], int(r[2])))
         first = next_items(q, 5, deadline)
         assert first == [fused] * 5, f"no key held: the fused action runs: {first}"

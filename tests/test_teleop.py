@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from gui_helpers import need_x_tools, start_xvfb, stop, window
+from gui_helpers import gui_child, need_x_tools, start_xvfb, stop, window
 
 from marl_attn.cli import main
 from marl_attn.correctors import ScriptedCorrector
@@ -211,11 +211,8 @@ def _keys_while_running(argv, key: str, deadline: float, cwd: Path):
     xvfb = child = None
     try:
         xvfb, display = start_xvfb(deadline)
-        env = {**os.environ, "DISPLAY": display, "PYTHONPATH": str(REPO)}
-        child = subprocess.Popen(
-            [sys.executable, "-m", "marl_attn.cli", *argv], cwd=cwd, env=env,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+        env, child = gui_child(display, ["-m", "marl_attn.cli", *argv], cwd=cwd,
+                               stderr=subprocess.PIPE)  # fmt: skip
         wid = window(display, deadline)
         while child.poll() is None and time.time() < deadline:
             for how in ("keydown", "keyup"):  # no check: the window may have just gone

@@ -115,8 +115,7 @@ class ACLAgent:
         self.rng = np.random.default_rng(seed)
         self.decisions = 0
         self.greedy = False
-        self._trace: list[tuple[int, np.ndarray]] = []  # (attended mask, fused) this decision
-        self._last = None  # TD mode: (context, fused, option) awaiting its successor
+        self._trace: list[np.ndarray] = []  # the attended sets of this decision's choices
         self.teacher_counts = np.ones(N_MOTOR)  # hindsight: the teacher's actions so far
 
     @classmethod
@@ -160,12 +159,13 @@ class ACLAgent:
             return np.full(N_MOTOR, 1.0 / N_MOTOR)
         return product_of_beliefs(rows)
 
-    def features(self, beliefs: np.ndarray, attended) -> np.ndarray:
+    def features(self, beliefs: np.ndarray, attended, fused=None) -> np.ndarray:
         """The continuous state inside an attended set's context: the normalised product of
-        the consulted beliefs (``state="fused"``), or those beliefs side by side, in LDE
-        order (``state="beliefs"``: the paper's eq. 6 without the null rows)."""
+        the consulted beliefs (``state="fused"``; ``fused`` if already computed), or those
+        beliefs side by side, in LDE order (``state="beliefs"``: the paper's eq. 6 without
+        the null rows)."""
         if self.config["state"] == "fused":
-            return self._fused(beliefs, attended)
+            return self._fused(beliefs, attended) if fused is None else fused
         rows = np.asarray(beliefs, dtype=float)[np.asarray(attended, dtype=bool)]
         return rows.reshape(-1) if len(rows) else np.full(N_MOTOR, 1.0 / N_MOTOR)
 
@@ -204,7 +204,7 @@ class ACLAgent:
             return self._to_env(int(self.rng.choice(opts)), fused)
         key = self._key(attended)
         ctx = self.contexts.get(key)
-        x = self.features(observation["observation"], attended)
+        x = self.features(observation["observation"], attended, fused)
         values = ctx.values(x) if ctx is not None else self._prior()
         values = np.where(allowed, values, -np.inf)
         return self._to_env(int(np.argmax(values)), fused)
@@ -225,13 +225,13 @@ class ACLAgent:
     def _learn_hindsight(self, obs, action: int, info) -> None:
         attended = np.asarray(obs["attended"])
         if np.asarray(obs["action_mask"])[N_LDES:].any():  # a choice, not the forced gist
-            self._trace.append((self._key(attended), attended.copy()))
+            self._trace.append(attended.astype(bool))
         if not info.get("motor_step"):
             return
         beliefs = np.asarray(info["lde_beliefs"], dtype=float)
         teacher = int(np.argmax(product_of_beliefs(beliefs)))
         self.teacher_counts[teacher] += 1
-        sets = [att.astype(bool) for _, att in self._trace]
+        sets = list(self._trace)
         if sets and self.config["extra_sets"] > 0:
             sets += self._extra_sets(sets[0])
             sets.sort(key=lambda a: -int(a.sum()))  # successors' values first
@@ -282,7 +282,7 @@ class ACLAgent:
             nxt = att.copy()
             nxt[i] = True
             targets[int(i)] = self.costs[i] + self._max_allowed(nxt, beliefs)
-        self._context(self._key(att)).regress(self.features(beliefs, att), targets)
+        self._context(self._key(att)).regress(self.features(beliefs, att, fused), targets)
 
     def _learn_td(self, obs, action: int, reward, next_obs, terminated, info) -> None:
         attended = np.asarray(obs["attended"])
