@@ -67,16 +67,21 @@ def _count(table: dict, situation: str, lde: str) -> None:
 
 
 def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
-                max_motor_steps: int | None = None) -> EpisodeStats:  # fmt: skip
+                max_motor_steps: int | None = None, after: bool = False) -> EpisodeStats:  # fmt: skip
     """Play one episode; ``agents`` maps every live agent id to a policy; ``learn``: True
     (every agent learns), False, or the ids of the agents that learn. ``max_motor_steps``
-    cuts it after that many motor steps (``end`` is then ``"cut"``; None: the env ends it)."""
+    cuts it after that many motor steps (``end`` is then ``"cut"``; None: the env ends it).
+
+    ``after``: the learners learn from the episode's steps once it has ended (see
+    :func:`learn_after`), not during it: every step of the drive is then made by the
+    policies as they were when the episode began, as in evaluation."""
     options = {"phase": phase} if phase is not None else None
     obs, infos = env.reset(seed=seed, options=options)
     stats = EpisodeStats(phase=env.phase)
     prev = {a: None for a in env.agents}
     decision_situation = None
     first = len(env.scenario.perception.gist_ldes) + 1  # the first free look of a decision
+    steps: list = []  # with after: every learner's learn arguments of every step
     while env.agents:
         if max_motor_steps is not None and stats.motor_steps >= max_motor_steps:
             stats.end = "cut"
@@ -86,9 +91,14 @@ def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
         nobs, rewards, terms, truncs, infos = env.step(actions)
         info = infos[live[0]]
         if learn:
-            for a in live if learn is True else [a for a in live if a in learn]:
-                agents[a].learn(obs[a], actions[a], rewards[a], nobs[a], terms[a], truncs[a],
-                                infos[a])  # fmt: skip
+            learners = live if learn is True else [a for a in live if a in learn]
+            args = {a: (obs[a], actions[a], rewards[a], nobs[a], terms[a], truncs[a], infos[a])
+                    for a in learners}  # fmt: skip
+            if after and args:
+                steps.append(_kept(args, obs, live))
+            else:
+                for a, call in args.items():
+                    agents[a].learn(*call)
         stats.decision_steps += 1
         if env.phase == 3 and "acl" in actions:
             act = int(actions["acl"])
@@ -116,7 +126,40 @@ def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
                 decision_situation = None
             stats.end = info.get("end", "")
         obs, prev = nobs, infos
+    if steps:
+        learn_after(agents, steps)
     return stats
+
+
+def _copy(x):
+    if isinstance(x, dict):
+        return {k: _copy(v) for k, v in x.items()}
+    return x.copy() if isinstance(x, np.ndarray) else x
+
+
+def _kept(args: dict, obs: dict, live: list) -> tuple[dict, dict]:
+    """A step's learn arguments, safe to keep (arrays copied), and the live LDEs'
+    observations of the step (to ask them for their beliefs again afterwards)."""
+    kept = {a: tuple(_copy(v) for v in call) for a, call in args.items()}
+    return kept, {a: _copy(obs[a]) for a in LDES if a in live}
+
+
+def learn_after(agents: dict, steps: list) -> None:
+    """Replay an episode's learn calls in their order, as :func:`run_episode` would have
+    made them during it. Before each motor step's calls the LDEs are asked again for their
+    beliefs of that step's observations, and infos' ``lde_beliefs`` is those: the lessons
+    that weigh the product of all beliefs (the LDEs' ensemble-aware imitation, the ACL's
+    hindsight targets) see the learners as they are now, each earlier step learned."""
+    for args, lde_obs in steps:
+        info = next(iter(args.values()))[6]
+        if info.get("motor_step") and len(lde_obs) == len(LDES):
+            beliefs = np.array([agents[a].act(lde_obs[a])["belief"] for a in LDES], float)
+            total = beliefs.sum(axis=1, keepdims=True)
+            beliefs = np.where(total > 0, beliefs / np.where(total > 0, total, 1.0),
+                               1.0 / beliefs.shape[1]).astype(np.float32)  # fmt: skip
+            args = {a: (*call[:6], {**call[6], "lde_beliefs": beliefs}) for a, call in args.items()}
+        for a, call in args.items():
+            agents[a].learn(*call)
 
 
 def merge_tables(tables: list[dict]) -> dict:

@@ -62,6 +62,14 @@ def departures(scenario) -> list[str]:
             "learning LDEs imitate its labels at the states the fusion or the ACL reach "
             "(DAgger); the paper's advisor drives in phase 1 only"
         )
+    after = scenario.phases.learn_after_episode
+    if after:
+        which = " and ".join(str(x) for x in sorted(after))
+        out.append(
+            f"in phase {which} the learners learn from each episode's steps after it ends, so "
+            "that its drive is made by the policies as they were when it began, as in "
+            "evaluation; the paper's learn during the drive"
+        )
     if scenario.phases.phase2_fusion != "max_expertness":
         out.append(f"phase 2 fuses by {scenario.phases.phase2_fusion}, not the max rule")
     return out

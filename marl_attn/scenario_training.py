@@ -158,6 +158,12 @@ class Phases(_Model):
         "(infos' advisor_action; learning LDEs imitate it at the states the fusion or the "
         "ACL reach: DAgger, a departure from the paper)",
     )
+    learn_after_episode: list[Literal[2, 3]] = Field(
+        [],
+        description="phases in which the learners learn from an episode's steps after it "
+        "ends, not during it, so that its drive is made by the policies as they were when it "
+        "began, as in evaluation (the paper's learn online)",
+    )
     phase2_fusion: Literal["max_expertness", "product"] = Field(
         "max_expertness", description="the fusion rule of phase 2 (the paper's: max)"
     )

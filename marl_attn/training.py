@@ -143,7 +143,8 @@ class Runner:
             stats = self._replay_demo(k)
         else:
             stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
-                                learn=self._learners(phase, k), phase=phase)  # fmt: skip
+                                learn=self._learners(phase, k), phase=phase,
+                                after=phase in self.scenario.phases.learn_after_episode)  # fmt: skip
         self._record(stats, k)
         st["episode"] = k + 1
         if phase == 2:

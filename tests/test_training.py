@@ -185,3 +185,77 @@ def test_the_ldes_stop_learning_after_phase3_lde_episodes_and_the_acl_goes_on(tm
     assert files["after 3"]["acl.npz"] != files["after 1"]["acl.npz"], "the ACL kept learning"
     p3 = [m for m in read_metrics(run) if m["phase"] == 3]
     assert len(p3) == 3 and all(m["motor_steps"] > 0 for m in p3), p3
+
+
+def _phase3_episode(sc, run, **kw):
+    """One quick phase-3 episode of the agents in ``run``'s checkpoint; (stats, agents)."""
+    from marl_attn.episodes import run_episode
+    from marl_attn.training import episode_seed
+
+    runner = Runner(sc, run, seed=0, quick=True)
+    runner._restore()
+    agents = runner._live(3)
+    stats = run_episode(runner.env, agents, episode_seed(0, 3, 0), phase=3,
+                        max_motor_steps=150, **kw)  # fmt: skip
+    return stats.to_json(), agents
+
+
+def test_learning_after_the_episode_drives_as_frozen_and_then_learns(tmp_path):
+    sc = load_scenario("paper")
+    run = tmp_path / "r"
+    Runner(sc, run, seed=0, quick=True).run(pause_at=3)
+    frozen, _ = _phase3_episode(sc, run, learn=False)
+    after, learnt = _phase3_episode(sc, run, learn=True, after=True)
+    online, _ = _phase3_episode(sc, run, learn=True)
+    assert frozen["motor_steps"] == 150, frozen
+    # the drive is the frozen policies' to the last number ...
+    assert after == frozen, "with after=True the drive changed while the episode ran"
+    # ... while learning during the episode changes it (so the equality above can fail)
+    assert (online["histogram"], online["motor_reward"]) != (frozen["histogram"],
+                                                             frozen["motor_reward"])  # fmt: skip
+    # and afterwards every learner has learned from the episode's steps
+    saved = tmp_path / "saved"
+    saved.mkdir()
+    before = {p.name: p.read_bytes() for p in (run / "checkpoint").glob("*.npz")}
+    for agent, policy in learnt.items():
+        policy.save(saved / f"{agent}.npz")
+        assert (saved / f"{agent}.npz").read_bytes() != before[f"{agent}.npz"], agent
+    assert learnt["acl"].decisions == 150, "the ACL learned from each of the 150 decisions"
+
+
+def test_learn_after_asks_the_ldes_again_before_each_motor_steps_lessons():
+    import numpy as np
+
+    from marl_attn.episodes import learn_after
+    from marl_attn.task import LDES
+
+    class Counting:  # an LDE whose belief in fast grows with each lesson
+        def __init__(self):
+            self.lessons = 0
+
+        def act(self, observation, info=None):
+            b = np.array([1.0 + self.lessons, 1.0, 1.0, 1.0, 1.0])
+            return {"belief": b / b.sum(), "expertness": np.zeros(1)}
+
+        def learn(self, *args):
+            self.lessons += 1
+
+    class Watching:  # records the lde_beliefs its lessons were given
+        seen: list = []
+
+        def learn(self, observation, action, reward, nxt, term, trunc, info):
+            self.seen.append(np.asarray(info["lde_beliefs"])[0, 0])
+
+    agents = {a: Counting() for a in LDES}
+    agents["acl"] = Watching()
+    stale = np.full((7, 5), 0.2, dtype=np.float32)
+    steps = []
+    for _ in range(3):
+        info = {"motor_step": True, "lde_beliefs": stale}
+        args = {a: (np.zeros(2), 0, 0.0, np.zeros(2), False, False, info) for a in agents}
+        steps.append((args, {a: np.zeros(2) for a in LDES}))
+    learn_after(agents, steps)
+    assert agents["acl"].seen == pytest.approx([1 / 5, 2 / 6, 3 / 7]), (
+        "each motor step's lessons see the LDEs' beliefs after the earlier steps' lessons"
+    )
+    assert all(agents[a].lessons == 3 for a in LDES)
