@@ -67,7 +67,8 @@ def _count(table: dict, situation: str, lde: str) -> None:
 
 
 def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
-                max_motor_steps: int | None = None, after: bool = False) -> EpisodeStats:  # fmt: skip
+                max_motor_steps: int | None = None,
+                after: bool = False) -> EpisodeStats:  # fmt: skip
     """Play one episode; ``agents`` maps every live agent id to a policy; ``learn``: True
     (every agent learns), False, or the ids of the agents that learn. ``max_motor_steps``
     cuts it after that many motor steps (``end`` is then ``"cut"``; None: the env ends it).

@@ -142,9 +142,10 @@ class Runner:
         if phase == 1 and self.demo is not None:
             stats = self._replay_demo(k)
         else:
+            after = phase in self.scenario.phases.learn_after_episode
             stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
                                 learn=self._learners(phase, k), phase=phase,
-                                after=phase in self.scenario.phases.learn_after_episode)  # fmt: skip
+                                after=after)  # fmt: skip
         self._record(stats, k)
         st["episode"] = k + 1
         if phase == 2:
