@@ -62,6 +62,14 @@ def departures(scenario) -> list[str]:
             "learning LDEs imitate its labels at the states the fusion or the ACL reach "
             "(DAgger); the paper's advisor drives in phase 1 only"
         )
+    cal = scenario.phases.phase3_calibration_episodes
+    if cal:
+        q = lrn.acl.calibration_q if lrn.acl.calibration_q is not None else 1e-6
+        out.append(
+            f"phase 3 ends with {cal} calibration episodes: the LDEs no longer learn, the ACL "
+            f"learns from each episode after it ends and its values forget slower (process "
+            f"noise {q:g}), so that it is calibrated on the policies it is evaluated with"
+        )
     after = scenario.phases.learn_after_episode
     if after:
         which = " and ".join(str(x) for x in sorted(after))

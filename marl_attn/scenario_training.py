@@ -88,6 +88,9 @@ class ACLHyper(_Hyper):
     p0: float | None = Field(None, gt=0, description="option values: initial variance")
     q: float | None = Field(None, ge=0, description="option values: process noise")
     r_var: float | None = Field(None, gt=0, description="option values: observation noise")
+    calibration_q: float | None = Field(
+        None, ge=0, description="option values: process noise in phase 3's calibration episodes"
+    )
     epsilon_start: float | None = Field(None, ge=0, le=1, description="exploration at first")
     epsilon_end: float | None = Field(None, ge=0, le=1, description="exploration at the end")
     explore_decisions: int | None = Field(None, ge=1, description="decisions of the decay")
@@ -181,6 +184,14 @@ class Phases(_Model):
         ge=0,
         description="the LDEs learn in the first this many phase-3 episodes only (null: in "
         "all), so that the ACL ends its training on the LDEs it is evaluated with",
+    )
+    phase3_calibration_episodes: int = Field(
+        0,
+        ge=0,
+        description="episodes after phase3_episodes that calibrate the ACL on the LDEs it is "
+        "evaluated with: the LDEs no longer learn, the ACL learns from each episode after it "
+        "ends (its drive is the greedy-to-be policies', as in evaluation) and its values "
+        "forget slower (learner.acl.calibration_q); --quick plays at most one",
     )
     evaluation_episodes: int = Field(5, ge=1, description="greedy episodes per policy")
     checkpoint_every: int = Field(5, ge=1, description="checkpoint every this many episodes")

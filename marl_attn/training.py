@@ -52,6 +52,8 @@ class Schedule:
         )
         self.phase2_max = q.phase2_episodes if quick else phases.phase2_max_episodes
         self.phase3 = q.phase3_episodes if quick else phases.phase3_episodes
+        n = phases.phase3_calibration_episodes
+        self.calibration = min(n, 1) if quick else n  # after phase3, in phase 3
         self.evaluation = q.evaluation_episodes if quick else phases.evaluation_episodes
         self.tolerance = phases.phase2_tolerance
         self.checkpoint_every = phases.checkpoint_every
@@ -134,7 +136,7 @@ class Runner:
         """Play the next episode (1), or end the phase (0)."""
         st, sch = self.state, self.schedule
         phase, k = st["phase"], st["episode"]
-        limit = {1: sch.phase1, 2: sch.phase2_max, 3: sch.phase3}[phase]
+        limit = {1: sch.phase1, 2: sch.phase2_max, 3: sch.phase3 + sch.calibration}[phase]
         if k >= limit or (phase == 2 and self._phase2_converged()):
             self._end_phase()
             return 0
@@ -142,7 +144,10 @@ class Runner:
         if phase == 1 and self.demo is not None:
             stats = self._replay_demo(k)
         else:
-            after = phase in self.scenario.phases.learn_after_episode
+            calibrating = self._calibrating(phase, k)
+            if calibrating and hasattr(self.agents["acl"], "calibrate"):
+                self.agents["acl"].calibrate()
+            after = calibrating or phase in self.scenario.phases.learn_after_episode
             stats = run_episode(self.env, self._live(phase), episode_seed(self.seed, phase, k),
                                 learn=self._learners(phase, k), phase=phase,
                                 after=after)  # fmt: skip
@@ -209,11 +214,15 @@ class Runner:
             st["episode"] = 0
         self.checkpoint()
 
+    def _calibrating(self, phase: int, episode: int) -> bool:
+        """A calibration episode (``phases.phase3_calibration_episodes``, after phase 3's)."""
+        return phase == 3 and episode >= self.schedule.phase3
+
     def _learners(self, phase: int, episode: int):
         """Who learns in this episode: everyone (True), or only the ACL once phase 3 is
-        past ``phases.phase3_lde_episodes``."""
+        past ``phases.phase3_lde_episodes`` or calibrating."""
         n = self.scenario.phases.phase3_lde_episodes
-        if phase == 3 and n is not None and episode >= n:
+        if phase == 3 and ((n is not None and episode >= n) or self._calibrating(phase, episode)):
             return {"acl"}
         return True
 
@@ -223,6 +232,8 @@ class Runner:
 
     def _record(self, stats: EpisodeStats, episode: int) -> None:
         line = {"episode": episode, **stats.to_json()}
+        if self._calibrating(stats.phase, episode):
+            line["calibration"] = True
         with open(self.run_dir / METRICS, "a") as f:
             f.write(json.dumps(line) + "\n")
             f.flush()

@@ -273,3 +273,38 @@ def test_default_agents_take_the_scenarios_learner_section():
     assert agents["lde_ir"].learner.p.k_max == 50 and agents["lde_ir"].learner.dim == 8
     assert agents["full_observer"].learner.dim == 32 and agents["acl"].mode == "td"
     assert agents["acl"].costs.tolist() == [-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5]
+
+
+def _stop_values(agent: ACLAgent, n: int, rng) -> list[float]:
+    """n decisions that stop at the gist (MN), whose action the teacher (the product of all
+    seven) overrules 5% of the time at the same MN belief; the stop's value after each."""
+    mn = _onehotish(0, 0.9)
+    att = np.zeros(7, dtype=bool)
+    att[0] = True
+    out = []
+    for _ in range(n):
+        beliefs = np.stack([mn] + [_onehotish(1 if rng.random() < 0.05 else 0, 0.6)] * 6)
+        c = Consultations(gist=0)
+        c.consult(0, mn)
+        agent.learn(_obs(c), 7, 0.0, _obs(c), False, False,
+                    {"motor_step": True, "lde_beliefs": beliefs})  # fmt: skip
+        out.append(float(agent.values(att, mn)[7]))
+    return out
+
+
+def test_calibrate_makes_a_rare_miss_weigh_as_often_as_it_happens(tmp_path):
+    rng = np.random.default_rng(0)
+    plain, calibrated = ACLAgent(seed=0), ACLAgent(seed=0)
+    _stop_values(plain, 500, np.random.default_rng(1))
+    _stop_values(calibrated, 500, np.random.default_rng(1))
+    calibrated.calibrate()
+    a = np.array(_stop_values(plain, 3000, rng))[1000:]
+    b = np.array(_stop_values(calibrated, 3000, np.random.default_rng(0)))[1000:]
+    # the stop's true value: -100 x 5% = -5; consulting one more LDE costs about 2
+    assert abs(b.mean() + 5) < 1.0, f"calibrated stop value {b.mean():.2f}, expected -5"
+    assert b.std() < a.std() / 2.5, f"calibrated std {b.std():.2f} against {a.std():.2f}"
+    # with q 1e-4, after a run without a miss the stop looks cheaper than a consult (-2)
+    assert a.max() > -2, f"with q 1e-4 the stop's value reached only {a.max():.2f}"
+    assert b.max() < -4, f"calibrated it reached {b.max():.2f}"
+    back = ACLAgent.load(calibrated.save(tmp_path / "acl.npz"))
+    assert back.calibrating and {c.q for ctx in back.contexts.values() for c in ctx.q} == {1e-6}

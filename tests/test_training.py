@@ -259,3 +259,37 @@ def test_learn_after_asks_the_ldes_again_before_each_motor_steps_lessons():
         "each motor step's lessons see the LDEs' beliefs after the earlier steps' lessons"
     )
     assert all(agents[a].lessons == 3 for a in LDES)
+
+
+def test_calibration_episodes_freeze_the_ldes_and_drive_as_the_frozen_policies(tmp_path):
+    from marl_attn.episodes import run_episode
+    from marl_attn.training import episode_seed
+
+    sc = load_scenario("paper", **{
+        "phases.phase3_calibration_episodes": 5, "phases.checkpoint_every": 1,
+    })  # fmt: skip
+    run = tmp_path / "r"
+    Runner(sc, run, seed=0, quick=True).run(pause_at=3)
+    Runner(sc, run, seed=0, quick=True).run(resume=True, episodes=2)  # the concurrent two
+    before = {p.name: p.read_bytes() for p in (run / "checkpoint").glob("*.npz")}
+    # what the checkpoint's policies drive in the calibration episode without learning
+    frozen = Runner(sc, run, seed=0, quick=True)
+    frozen._restore()
+    expected = run_episode(frozen.env, frozen._live(3), episode_seed(0, 3, 2), learn=False,
+                           phase=3).to_json()  # fmt: skip
+    runner = Runner(sc, run, seed=0, quick=True)
+    runner.run(resume=True)
+    p3 = [m for m in read_metrics(run) if m["phase"] == 3]
+    assert [m.get("calibration", False) for m in p3] == [False, False, True], (
+        "--quick plays one calibration episode after its two phase-3 episodes"
+    )
+    got = {k: v for k, v in p3[-1].items() if k not in ("episode", "calibration")}
+    assert got == expected, "the calibration episode's drive is the frozen policies' drive"
+    after = {p.name: p.read_bytes() for p in (run / "checkpoint").glob("*.npz")}
+    moved = [n for n in after if n.startswith("lde_") and after[n] != before[n]]
+    assert moved == [], f"{moved} learned in a calibration episode"
+    assert after["acl.npz"] != before["acl.npz"], "the ACL learned after the episode"
+    acl = runner.agents["acl"]
+    assert acl.calibrating and acl.decisions > 0
+    qs = {c.q for ctx in acl.contexts.values() for c in ctx.q}
+    assert qs == {1e-6}, f"the option values forget at calibration_q: {qs}"

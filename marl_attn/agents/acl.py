@@ -31,6 +31,12 @@ early (the paper's Fig. 5 moves that way).
 
 Exploration is epsilon-greedy over allowed options, epsilon falling linearly from
 ``epsilon_start`` to ``epsilon_end`` over ``explore_decisions`` decisions.
+
+:meth:`calibrate` (the runner calls it in the calibration episodes at the end of phase 3)
+turns the option values' process noise down from ``q`` to ``calibration_q``: with ``q`` a
+value remembers the last ~sqrt(r_var / q) samples (about 70 at 1e-4), so after a long free
+road a rare miss (a lane change begun while the gist said "fast") is forgotten and the
+greedy ACL stops there again; with ``calibration_q`` it averages over ten times more.
 """
 
 from __future__ import annotations
@@ -94,6 +100,7 @@ class ACLAgent:
         stop_prior: float = 0.0,
         balance: bool = False,
         state: str = "fused",
+        calibration_q: float = 1e-6,
         seed: int | None = 0,
     ):
         config = dict(locals())
@@ -115,6 +122,7 @@ class ACLAgent:
         self.rng = np.random.default_rng(seed)
         self.decisions = 0
         self.greedy = False
+        self.calibrating = False  # calibrate(): the option values forget slower
         self._trace: list[np.ndarray] = []  # the attended sets of this decision's choices
         self.teacher_counts = np.ones(N_MOTOR)  # hindsight: the teacher's actions so far
 
@@ -122,6 +130,13 @@ class ACLAgent:
     def for_scenario(cls, scenario, **kw) -> ACLAgent:
         c = scenario.perception.costs
         return cls(costs=(c.mn, c.ln, c.rn, c.mf, c.lf, c.rf, c.ir), **kw)
+
+    def calibrate(self) -> None:
+        """From now on the option values forget at ``calibration_q``, not ``q``."""
+        self.calibrating = True
+        for ctx in self.contexts.values():
+            for c in ctx.q:
+                c.q = self.config["calibration_q"]
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -141,9 +156,10 @@ class ACLAgent:
         if ctx is None:
             cfg = self.config
             dim = N_MOTOR * (bin(key).count("1") if cfg["state"] == "beliefs" else 1)
+            q = cfg["calibration_q"] if self.calibrating else cfg["q"]
             ctx = _Context(
                 max(dim, N_MOTOR), self._prior(), cfg["k_max"], cfg["sigma0"], cfg["p0"],
-                cfg["q"], cfg["r_var"],
+                q, cfg["r_var"],
             )  # fmt: skip
             self.contexts[key] = ctx
         return ctx
@@ -317,6 +333,7 @@ class ACLAgent:
             "rng": self.rng.bit_generator.state,
             "contexts": sorted(self.contexts),
             "teacher_counts": self.teacher_counts.tolist(),
+            "calibrating": self.calibrating,
         }
         arrays = {}
         for key, ctx in self.contexts.items():
@@ -339,6 +356,8 @@ class ACLAgent:
                 for o, c in enumerate(ctx.q):
                     steps = z[f"c{key}_steps"][o : o + 1]
                     c.set_state({"w": z[f"c{key}_w"][o], "P": z[f"c{key}_P"][o], "steps": steps})
+        if meta.get("calibrating"):
+            agent.calibrate()
         agent.decisions = meta["decisions"]
         agent.teacher_counts = np.asarray(meta.get("teacher_counts", np.ones(N_MOTOR)), float)
         agent.rng.bit_generator.state = meta["rng"]
