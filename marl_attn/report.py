@@ -85,6 +85,10 @@ def fig4(metrics: list[dict], evaluation: dict, path: Path) -> Path:
     if sel.any():
         ax.plot(x[sel], total[sel], "o-", color="#1f77b4", ms=3, label="ACL: total")
         ax.plot(x[sel], motor[sel], "s--", color="#2ca02c", ms=3, label="ACL: motor")
+    cal = np.flatnonzero([m.get("calibration", False) for m in metrics])
+    if len(cal):
+        ax.axvline(cal[0] - 0.5, color="#555555", ls="--", lw=1,
+                   label="calibration: LDEs frozen, the ACL learns after each episode")  # fmt: skip
     fo = evaluation.get("full_observer")
     if fo:
         ax.axhline(

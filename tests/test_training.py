@@ -57,7 +57,11 @@ def test_quick_schedule_runs_every_phase_in_order(quick_run):
     out, _ = quick_run
     phases = [m["phase"] for m in read_metrics(out)]
     sc = load_scenario("paper").phases.quick
-    assert phases == [1] * sc.phase1_episodes + [2] * sc.phase2_episodes + [3] * sc.phase3_episodes
+    cal = 1  # the bundled recipe's calibration episodes, at most one with --quick
+    assert phases == [1] * sc.phase1_episodes + [2] * sc.phase2_episodes + [3] * (
+        sc.phase3_episodes + cal
+    )
+    assert [m.get("calibration", False) for m in read_metrics(out)][-2:] == [False, True]
     p3 = [m for m in read_metrics(out) if m["phase"] == 3]
     assert all(sum(m["histogram"]) == m["motor_steps"] for m in p3), "a decision per motor step"
     assert all(m["consultations"] >= m["motor_steps"] for m in p3), "the gist every decision"
@@ -145,12 +149,13 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     ours = departures(load_scenario("paper"))
     assert any(d.startswith("there is no phase 2 (phases.phase2_max_episodes: 0") for d in ours)
     assert any(d.startswith("the advisor labels every motor step of phase 3 without") for d in ours)
+    assert any(d.startswith("phase 3 ends with 10 calibration episodes") for d in ours), ours
     assert not any("gist" in d or "stop learning" in d for d in ours), ours
     paper = departures(load_scenario("paper", **{
         "phases.advisor_labels": [], "phases.phase2_min_episodes": 1,
-        "phases.phase2_max_episodes": 4,
+        "phases.phase2_max_episodes": 4, "phases.phase3_calibration_episodes": 0,
     }))  # fmt: skip
-    assert not any("phase 2" in d or "labels" in d for d in paper), paper
+    assert not any("phase 2" in d or "labels" in d or "calibration" in d for d in paper), paper
     frozen = departures(load_scenario("paper", **{
         "perception.gist": ["lde_mn", "lde_ir"], "learner.vision.learn_in_phase3": False,
     }))  # fmt: skip
@@ -162,7 +167,7 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
 def test_the_ldes_stop_learning_after_phase3_lde_episodes_and_the_acl_goes_on(tmp_path):
     sc = load_scenario("paper", **{
         "phases.phase3_lde_episodes": 1, "phases.quick.phase3_episodes": 3,
-        "phases.checkpoint_every": 1,
+        "phases.checkpoint_every": 1, "phases.phase3_calibration_episodes": 0,
     })  # fmt: skip
     run = tmp_path / "r"
     runner = Runner(sc, run, seed=0, quick=True)
