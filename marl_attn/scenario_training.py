@@ -81,6 +81,11 @@ class ACLHyper(_Hyper):
         "numbers) or their beliefs side by side (5 per consulted LDE)",
     )
     penalty: float | None = Field(None, ge=0, description="hindsight: a wrong stop's cost")
+    stop_loss: Literal["miss", "gap"] | None = Field(
+        None,
+        description="hindsight: a wrong stop costs the penalty (miss), or the penalty x the "
+        "seven beliefs' product's probability gap between its action and the stop's (gap)",
+    )
     gamma: float | None = Field(None, ge=0, le=1, description="discount across motor steps")
     gamma_mental: float | None = Field(None, ge=0, le=1, description="across consultations")
     k_max: int | None = Field(None, ge=1, le=5000, description="components per attended set")

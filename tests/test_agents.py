@@ -168,6 +168,8 @@ def test_acl_rejects_bad_configuration():
         ACLAgent(mode="oracle")
     with pytest.raises(ValueError, match="state='concat'"):
         ACLAgent(state="concat")
+    with pytest.raises(ValueError, match="stop_loss='soft'"):
+        ACLAgent(stop_loss="soft")
     with pytest.raises(ValueError, match="7 numbers"):
         ACLAgent(costs=(-1.0, -2.0))
 
@@ -308,3 +310,30 @@ def test_calibrate_makes_a_rare_miss_weigh_as_often_as_it_happens(tmp_path):
     assert b.max() < -4, f"calibrated it reached {b.max():.2f}"
     back = ACLAgent.load(calibrated.save(tmp_path / "acl.npz"))
     assert back.calibrating and {c.q for ctx in back.contexts.values() for c in ctx.q} == {1e-6}
+
+
+@pytest.mark.parametrize("tilt, sure", [(6.5, False), (300.0, True)])
+def test_a_gap_stop_loss_charges_a_mismatch_by_how_sure_the_seven_beliefs_are(tilt, sure):
+    """MN says action 0; one other LDE tilts the seven-belief product to action 1, barely
+    (tilt 6.5: about 52 to 48) or firmly. A stop at MN is always a miss; the gap loss
+    charges it the product's probability gap instead."""
+    mn = np.array([0.6, 0.1, 0.1, 0.1, 0.1])
+    other = np.array([1.0, tilt, 1.0, 1.0, 1.0])
+    beliefs = np.stack([mn, other / other.sum()] + [np.full(5, 0.2)] * 5)
+    p = product_of_beliefs(beliefs)
+    assert int(np.argmax(p)) == 1 and (p[1] > 0.95) == sure
+    att = np.zeros(7, dtype=bool)
+    att[0] = True
+    stops = {}
+    for loss in ("miss", "gap"):
+        agent = ACLAgent(stop_loss=loss, seed=0)
+        for _ in range(400):
+            c = Consultations(gist=0)
+            c.consult(0, mn)
+            agent.learn(_obs(c), 7, 0.0, _obs(c), False, False,
+                        {"motor_step": True, "lde_beliefs": beliefs})  # fmt: skip
+        stops[loss] = float(agent.values(att, mn)[7])
+    assert stops["miss"] == pytest.approx(-100.0, abs=2.0), stops
+    assert stops["gap"] == pytest.approx(-100.0 * (p[1] - p[0]), abs=2.0), (stops, p)
+    if not sure:
+        assert stops["gap"] > -10, "a hesitant teacher's mismatch costs less than 10"

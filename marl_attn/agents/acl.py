@@ -17,7 +17,9 @@ Learning (``mode``):
   report): at the end of each decision every attended set s visited in it gets a target for
   every option, using all LDEs' beliefs of that step (``info["lde_beliefs"]``; only consulting
   costs, every LDE gives a belief every step): stop (or motor m) -> ``-penalty`` if its
-  action differs from the all-7 product's action, else 0; consult i ->
+  action differs from the all-7 product's action, else 0 (``stop_loss="gap"``: ``-penalty``
+  x (the all-7 product's probability of its own action - of the stop's action), so a
+  mismatch where the seven beliefs themselves hesitate costs little); consult i ->
   ``cost_i + max over allowed options of Q(s + i)``. With ``extra_sets`` = k, k random
   supersets of the decision's first attended set get the same targets too (off-policy: every
   LDE's belief is known afterwards, so any attended set can be scored).
@@ -100,15 +102,18 @@ class ACLAgent:
         stop_prior: float = 0.0,
         balance: bool = False,
         state: str = "fused",
+        stop_loss: str = "miss",
         calibration_q: float = 1e-6,
         seed: int | None = 0,
     ):
         config = dict(locals())
         if (mode not in ("hindsight", "td") or motor not in ("product", "learned")
-                or state not in ("fused", "beliefs")):  # fmt: skip
+                or state not in ("fused", "beliefs")
+                or stop_loss not in ("miss", "gap")):  # fmt: skip
             raise ValueError(
-                f"ACL mode must be 'hindsight' or 'td', motor 'product' or 'learned' and state "
-                f"'fused' or 'beliefs'; got mode={mode!r}, motor={motor!r}, state={state!r}"
+                f"ACL mode must be 'hindsight' or 'td', motor 'product' or 'learned', state "
+                f"'fused' or 'beliefs' and stop_loss 'miss' or 'gap'; got mode={mode!r}, "
+                f"motor={motor!r}, state={state!r}, stop_loss={stop_loss!r}"
             )
         if len(costs) != N_LDES:
             raise ValueError(f"costs must give {N_LDES} numbers (MN .. IR), got {len(costs)}")
@@ -245,7 +250,8 @@ class ACLAgent:
         if not info.get("motor_step"):
             return
         beliefs = np.asarray(info["lde_beliefs"], dtype=float)
-        teacher = int(np.argmax(product_of_beliefs(beliefs)))
+        all7 = product_of_beliefs(beliefs)
+        teacher = int(np.argmax(all7))
         self.teacher_counts[teacher] += 1
         sets = list(self._trace)
         if sets and self.config["extra_sets"] > 0:
@@ -254,7 +260,7 @@ class ACLAgent:
         else:
             sets.reverse()
         for att in sets:
-            self._hindsight_targets(att, beliefs, teacher)
+            self._hindsight_targets(att, beliefs, teacher, all7)
         self._trace.clear()
         self.decisions += 1
 
@@ -285,15 +291,22 @@ class ACLAgent:
         share = self.teacher_counts[teacher] / self.teacher_counts.sum()
         return self.penalty / (N_MOTOR * share)
 
-    def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int) -> None:
+    def _loss(self, action: int, teacher: int, all7: np.ndarray) -> float:
+        """A stop on ``action``, against the all-7 product ``all7`` (argmax ``teacher``)."""
+        if self.config["stop_loss"] == "gap":
+            return float(all7[teacher] - all7[action])
+        return float(action != teacher)
+
+    def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int,
+                           all7: np.ndarray) -> None:  # fmt: skip
         fused = self._fused(beliefs, att)
         targets: dict[int, float] = {}
         pen = self._penalty(teacher)
         if self.motor == "product":
-            targets[N_LDES] = -pen * float(int(np.argmax(fused)) != teacher)
+            targets[N_LDES] = -pen * self._loss(int(np.argmax(fused)), teacher, all7)
         else:
             for m in range(N_MOTOR):
-                targets[N_LDES + m] = -pen * float(m != teacher)
+                targets[N_LDES + m] = -pen * self._loss(m, teacher, all7)
         for i in np.flatnonzero(~att):
             nxt = att.copy()
             nxt[i] = True
