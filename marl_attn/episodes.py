@@ -9,10 +9,12 @@ and the situation-by-LDE consultation counts.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from marl_attn.fusion import normalise_belief
 from marl_attn.task import LDES, SITUATIONS
 
 HIST_BINS = 8  # consultations per decision: 0 .. 7
@@ -132,17 +134,10 @@ def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
     return stats
 
 
-def _copy(x):
-    if isinstance(x, dict):
-        return {k: _copy(v) for k, v in x.items()}
-    return x.copy() if isinstance(x, np.ndarray) else x
-
-
 def _kept(args: dict, obs: dict, live: list) -> tuple[dict, dict]:
-    """A step's learn arguments, safe to keep (arrays copied), and the live LDEs'
-    observations of the step (to ask them for their beliefs again afterwards)."""
-    kept = {a: tuple(_copy(v) for v in call) for a, call in args.items()}
-    return kept, {a: _copy(obs[a]) for a in LDES if a in live}
+    """A step's learn arguments, safe to keep (copied), and the live LDEs' observations of
+    the step (to ask them for their beliefs again afterwards)."""
+    return copy.deepcopy(args), copy.deepcopy({a: obs[a] for a in LDES if a in live})
 
 
 def learn_after(agents: dict, steps: list) -> None:
@@ -154,10 +149,10 @@ def learn_after(agents: dict, steps: list) -> None:
     for args, lde_obs in steps:
         info = next(iter(args.values()))[6]
         if info.get("motor_step") and len(lde_obs) == len(LDES):
-            beliefs = np.array([agents[a].act(lde_obs[a])["belief"] for a in LDES], float)
-            total = beliefs.sum(axis=1, keepdims=True)
-            beliefs = np.where(total > 0, beliefs / np.where(total > 0, total, 1.0),
-                               1.0 / beliefs.shape[1]).astype(np.float32)  # fmt: skip
+            beliefs = np.array(
+                [normalise_belief(a, agents[a].act(lde_obs[a])["belief"]) for a in LDES],
+                dtype=np.float32,
+            )
             args = {a: (*call[:6], {**call[6], "lde_beliefs": beliefs}) for a, call in args.items()}
         for a, call in args.items():
             agents[a].learn(*call)

@@ -13,7 +13,14 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from marl_attn.agents.acl import CALIBRATION_Q
+
 PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "phase 3 (ACL)"}
+
+
+def _phases(phases) -> str:
+    """Phase numbers for a sentence: [3] -> "3", [2, 3] -> "2 and 3"."""
+    return " and ".join(str(x) for x in sorted(phases))
 
 
 def departures(scenario) -> list[str]:
@@ -56,15 +63,14 @@ def departures(scenario) -> list[str]:
         )
     labels = scenario.phases.advisor_labels
     if labels:
-        which = " and ".join(str(x) for x in sorted(labels))
         out.append(
-            f"the advisor labels every motor step of phase {which} without driving, and the "
-            "learning LDEs imitate its labels at the states the fusion or the ACL reach "
+            f"the advisor labels every motor step of phase {_phases(labels)} without driving, "
+            "and the learning LDEs imitate its labels at the states the fusion or the ACL reach "
             "(DAgger); the paper's advisor drives in phase 1 only"
         )
     cal = scenario.phases.phase3_calibration_episodes
     if cal:
-        q = lrn.acl.calibration_q if lrn.acl.calibration_q is not None else 1e-6
+        q = lrn.acl.calibration_q if lrn.acl.calibration_q is not None else CALIBRATION_Q
         out.append(
             f"phase 3 ends with {cal} calibration episodes: the LDEs no longer learn, the ACL "
             f"learns from each episode after it ends and its values forget slower (process "
@@ -72,10 +78,9 @@ def departures(scenario) -> list[str]:
         )
     after = scenario.phases.learn_after_episode
     if after:
-        which = " and ".join(str(x) for x in sorted(after))
         out.append(
-            f"in phase {which} the learners learn from each episode's steps after it ends, so "
-            "that its drive is made by the policies as they were when it began, as in "
+            f"in phase {_phases(after)} the learners learn from each episode's steps after it "
+            "ends, so that its drive is made by the policies as they were when it began, as in "
             "evaluation; the paper's learn during the drive"
         )
     if scenario.phases.phase2_fusion != "max_expertness":

@@ -53,6 +53,7 @@ from marl_attn.agents.mixture import Mixture
 from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
 
 FORMAT = "marl_attn.acl/1"
+CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
 PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
 
 
@@ -103,7 +104,7 @@ class ACLAgent:
         balance: bool = False,
         state: str = "fused",
         stop_loss: str = "miss",
-        calibration_q: float = 1e-6,
+        calibration_q: float = CALIBRATION_Q,
         seed: int | None = 0,
     ):
         config = dict(locals())
