@@ -96,6 +96,21 @@ class ACLHyper(_Hyper):
     calibration_q: float | None = Field(
         None, ge=0, description="option values: process noise in phase 3's calibration episodes"
     )
+    calibration_penalty: float | None = Field(
+        None, ge=0, description="hindsight: a wrong stop's cost in the calibration episodes "
+        "(default: penalty)"
+    )
+    calibration_failure_weight: float | None = Field(
+        None,
+        ge=1,
+        description="hindsight, calibration episodes: a wrong stop in the last "
+        "calibration_failure_horizon motor steps before leaving the road or colliding costs "
+        "this many times the penalty (1: no different)",
+    )
+    calibration_failure_horizon: int | None = Field(
+        None, ge=1, description="motor steps before a failure that calibration_failure_weight "
+        "weighs"
+    )
     epsilon_start: float | None = Field(None, ge=0, le=1, description="exploration at first")
     epsilon_end: float | None = Field(None, ge=0, le=1, description="exploration at the end")
     explore_decisions: int | None = Field(None, ge=1, description="decisions of the decay")

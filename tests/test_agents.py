@@ -337,3 +337,51 @@ def test_a_gap_stop_loss_charges_a_mismatch_by_how_sure_the_seven_beliefs_are(ti
     assert stops["gap"] == pytest.approx(-100.0 * (p[1] - p[0]), abs=2.0), (stops, p)
     if not sure:
         assert stops["gap"] > -10, "a hesitant teacher's mismatch costs less than 10"
+
+
+def _stop_values_after_an_episode_of_misses(agent: ACLAgent, end: str, held: list) -> tuple:
+    """30 motor steps with MN saying action 0, then 10 with MN saying action 1; every step a
+    stop at MN that misses the seven-belief product's action 2. The last step's info says how
+    the episode ended; ``held`` gets the number of contexts learned just before that step.
+    Returns the stop's value at the two MN beliefs."""
+    far, near = _onehotish(0, 0.6), _onehotish(1, 0.6)
+    others = [_onehotish(2, 0.9)] * 6
+    att = np.zeros(7, dtype=bool)
+    att[0] = True
+    steps = [far] * 30 + [near] * 10
+    for k, mn in enumerate(steps):
+        c = Consultations(gist=0)
+        c.consult(0, mn)
+        last = k == len(steps) - 1
+        if last:
+            held.append(len(agent.contexts))
+        info = {"motor_step": True, "lde_beliefs": np.stack([mn] + others),
+                "end": end if last else ""}  # fmt: skip
+        agent.learn(_obs(c), 7, 0.0, _obs(c), last, False, info)
+    return float(agent.values(att, far)[7]), float(agent.values(att, near)[7])
+
+
+def test_calibration_weighs_the_misses_before_a_failure_by_the_failure_weight(tmp_path):
+    kw = {"penalty": 100.0, "calibration_penalty": 20.0, "calibration_failure_weight": 5.0,
+          "calibration_failure_horizon": 10, "seed": 0}  # fmt: skip
+    values, held = {}, []
+    for end in ("off_road", "laps"):
+        agent = ACLAgent(**kw)
+        agent.calibrate()
+        assert agent.penalty == 20.0
+        values[end] = _stop_values_after_an_episode_of_misses(agent, end, held)
+    # the lessons wait for the episode's end: nothing was learned before its last step
+    assert held == [0, 0]
+    far, near = values["off_road"]
+    assert far == pytest.approx(-20.0, abs=2.0), values
+    assert near == pytest.approx(-100.0, abs=5.0), "the 10 steps before leaving the road x5"
+    assert values["laps"] == pytest.approx((-20.0, -20.0), abs=2.0), "a full drive: x1"
+    assert ACLAgent.load(agent.save(tmp_path / "acl.npz")).penalty == 20.0
+    # not calibrating, the ACL learns at once at its own penalty
+    agent, held = ACLAgent(**kw), []
+    assert _stop_values_after_an_episode_of_misses(agent, "off_road", held) == pytest.approx(
+        (-100.0, -100.0), abs=5.0
+    )
+    assert held[0] >= 1
+    with pytest.raises(ValueError, match="calibration_failure_weight must be at least 1"):
+        ACLAgent(calibration_failure_weight=0.5)

@@ -38,7 +38,13 @@ Exploration is epsilon-greedy over allowed options, epsilon falling linearly fro
 turns the option values' process noise down from ``q`` to ``calibration_q``: with ``q`` a
 value remembers the last ~sqrt(r_var / q) samples (about 70 at 1e-4), so after a long free
 road a rare miss (a lane change begun while the gist said "fast") is forgotten and the
-greedy ACL stops there again; with ``calibration_q`` it averages over ten times more.
+greedy ACL stops there again; with ``calibration_q`` it averages over ten times more. It
+also sets the wrong stop's cost to ``calibration_penalty`` (if given), and with a
+``calibration_failure_weight`` W above 1 the hindsight lessons of a calibration episode wait
+for its end: if it ended off the road or in a collision, a wrong stop in its last
+``calibration_failure_horizon`` motor steps costs W x the penalty. A miss is charged the same
+everywhere otherwise, but only some misses compound into a failure (a curve taken late): in
+calibration the ACL learns from the episode's outcome which misses those were.
 """
 
 from __future__ import annotations
@@ -55,6 +61,7 @@ from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
 FORMAT = "marl_attn.acl/1"
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
 PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
+FAILURES = ("off_road", "collision")  # episode ends (infos' "end") that weigh the lessons
 
 
 class _Context:
@@ -105,6 +112,9 @@ class ACLAgent:
         state: str = "fused",
         stop_loss: str = "miss",
         calibration_q: float = CALIBRATION_Q,
+        calibration_penalty: float | None = None,
+        calibration_failure_weight: float = 1.0,
+        calibration_failure_horizon: int = 40,
         seed: int | None = 0,
     ):
         config = dict(locals())
@@ -115,6 +125,12 @@ class ACLAgent:
                 f"ACL mode must be 'hindsight' or 'td', motor 'product' or 'learned', state "
                 f"'fused' or 'beliefs' and stop_loss 'miss' or 'gap'; got mode={mode!r}, "
                 f"motor={motor!r}, state={state!r}, stop_loss={stop_loss!r}"
+            )
+        if calibration_failure_weight < 1.0 or calibration_failure_horizon < 1:
+            raise ValueError(
+                f"calibration_failure_weight must be at least 1 and calibration_failure_horizon "
+                f"at least 1 motor step; got {calibration_failure_weight} and "
+                f"{calibration_failure_horizon}"
             )
         if len(costs) != N_LDES:
             raise ValueError(f"costs must give {N_LDES} numbers (MN .. IR), got {len(costs)}")
@@ -131,6 +147,7 @@ class ACLAgent:
         self.calibrating = False  # calibrate(): the option values forget slower
         self._trace: list[np.ndarray] = []  # the attended sets of this decision's choices
         self.teacher_counts = np.ones(N_MOTOR)  # hindsight: the teacher's actions so far
+        self._held: list = []  # calibrating with a failure weight: this episode's lessons
 
     @classmethod
     def for_scenario(cls, scenario, **kw) -> ACLAgent:
@@ -138,8 +155,13 @@ class ACLAgent:
         return cls(costs=(c.mn, c.ln, c.rn, c.mf, c.lf, c.rf, c.ir), **kw)
 
     def calibrate(self) -> None:
-        """From now on the option values forget at ``calibration_q``, not ``q``."""
+        """From now on the option values forget at ``calibration_q``, not ``q``, a wrong stop
+        costs ``calibration_penalty`` (if given) in place of ``penalty``, and with a
+        ``calibration_failure_weight`` above 1 the hindsight lessons wait for the episode's
+        end (:meth:`_learn_hindsight`)."""
         self.calibrating = True
+        if self.config["calibration_penalty"] is not None:
+            self.penalty = float(self.config["calibration_penalty"])
         for ctx in self.contexts.values():
             for c in ctx.q:
                 c.q = self.config["calibration_q"]
@@ -251,18 +273,38 @@ class ACLAgent:
         if not info.get("motor_step"):
             return
         beliefs = np.asarray(info["lde_beliefs"], dtype=float)
+        sets = list(self._trace)
+        self._trace.clear()
+        if not (self.calibrating and self.config["calibration_failure_weight"] > 1.0):
+            self._lesson(sets, beliefs, self.penalty)
+            return
+        self._held.append((sets, beliefs.copy()))
+        end = info.get("end")
+        if not end:
+            return
+        # The episode is over: a wrong stop in its last calibration_failure_horizon motor
+        # steps before leaving the road or colliding weighs calibration_failure_weight times.
+        cfg = self.config
+        failed = end in FAILURES
+        first_weighed = len(self._held) - cfg["calibration_failure_horizon"]
+        for k, (held_sets, held_beliefs) in enumerate(self._held):
+            weigh = failed and k >= first_weighed
+            pen = self.penalty * (cfg["calibration_failure_weight"] if weigh else 1.0)
+            self._lesson(held_sets, held_beliefs, pen)
+        self._held.clear()
+
+    def _lesson(self, sets: list[np.ndarray], beliefs: np.ndarray, penalty: float) -> None:
+        """One motor step's hindsight targets for the attended sets of its decision."""
         all7 = product_of_beliefs(beliefs)
         teacher = int(np.argmax(all7))
         self.teacher_counts[teacher] += 1
-        sets = list(self._trace)
         if sets and self.config["extra_sets"] > 0:
             sets += self._extra_sets(sets[0])
             sets.sort(key=lambda a: -int(a.sum()))  # successors' values first
         else:
             sets.reverse()
         for att in sets:
-            self._hindsight_targets(att, beliefs, teacher, all7)
-        self._trace.clear()
+            self._hindsight_targets(att, beliefs, teacher, all7, penalty)
         self.decisions += 1
 
     def _extra_sets(self, first: np.ndarray) -> list[np.ndarray]:
@@ -283,14 +325,16 @@ class ACLAgent:
         x = self.features(beliefs, att)
         return float(np.max(np.where(allowed, self.values(att, x), -np.inf)))
 
-    def _penalty(self, teacher: int) -> float:
-        """A wrong stop's cost; with ``balance`` weighted by 1 / (5 x the share of the
-        teacher's action so far): missing a rare action (a lane change) costs more than
-        missing the common one (fast on a free road), at the same mean."""
+    def _penalty(self, teacher: int, penalty: float | None = None) -> float:
+        """A wrong stop's cost ``penalty`` (default: the ACL's); with ``balance`` weighted by
+        1 / (5 x the share of the teacher's action so far): missing a rare action (a lane
+        change) costs more than missing the common one (fast on a free road), at the same
+        mean."""
+        penalty = self.penalty if penalty is None else penalty
         if not self.config["balance"]:
-            return self.penalty
+            return penalty
         share = self.teacher_counts[teacher] / self.teacher_counts.sum()
-        return self.penalty / (N_MOTOR * share)
+        return penalty / (N_MOTOR * share)
 
     def _loss(self, action: int, teacher: int, all7: np.ndarray) -> float:
         """A stop on ``action``, against the all-7 product ``all7`` (argmax ``teacher``)."""
@@ -299,10 +343,10 @@ class ACLAgent:
         return float(action != teacher)
 
     def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int,
-                           all7: np.ndarray) -> None:  # fmt: skip
+                           all7: np.ndarray, penalty: float) -> None:  # fmt: skip
         fused = self._fused(beliefs, att)
         targets: dict[int, float] = {}
-        pen = self._penalty(teacher)
+        pen = self._penalty(teacher, penalty)
         if self.motor == "product":
             targets[N_LDES] = -pen * self._loss(int(np.argmax(fused)), teacher, all7)
         else:
