@@ -25,8 +25,8 @@ REQUIRED = object()  # the default of a field that has none
 #: Hand-picked examples where the generic rule would give a value that does not fit a road
 #: (a 1 m offset leaves the road) or says little.
 EXAMPLES: dict[str, Any] = {
-    "robot.start.heading": 0.1,
     "learner.acl.calibration_penalty": 35.0,
+    "robot.start.heading": 0.1,
     "robot.start.arc_length": 2.0,
     "robot.start.lane": 1,
     "obstacles[].offset": 0.01,

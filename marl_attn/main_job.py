@@ -13,7 +13,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-from marl_attn.agents.acl import CALIBRATION_Q
+from marl_attn.agents.acl import CALIBRATION_FAILURE_HORIZON, CALIBRATION_Q
 
 PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "phase 3 (ACL)"}
 
@@ -21,6 +21,20 @@ PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "
 def _phases(phases) -> str:
     """Phase numbers for a sentence: [3] -> "3", [2, 3] -> "2 and 3"."""
     return " and ".join(str(x) for x in sorted(phases))
+
+
+def _calibration_costs(acl) -> str:
+    """The calibration's own stop costs, when the scenario sets them, for its departure."""
+    parts = []
+    if acl.calibration_penalty is not None:
+        parts.append(f"a wrong stop costs {acl.calibration_penalty:g}")
+    if acl.calibration_failure_weight is not None and acl.calibration_failure_weight > 1:
+        h = acl.calibration_failure_horizon or CALIBRATION_FAILURE_HORIZON
+        parts.append(
+            f"{acl.calibration_failure_weight:g} times as much in the {h} motor steps before "
+            "leaving the road or colliding"
+        )
+    return "; there " + ", and ".join(parts) if parts else ""
 
 
 def departures(scenario) -> list[str]:
@@ -75,6 +89,7 @@ def departures(scenario) -> list[str]:
             f"phase 3 ends with {cal} calibration episodes: the LDEs no longer learn, the ACL "
             f"learns from each episode after it ends and its values forget slower (process "
             f"noise {q:g}), so that it is calibrated on the policies it is evaluated with"
+            + _calibration_costs(lrn.acl)
         )
     after = scenario.phases.learn_after_episode
     if after:

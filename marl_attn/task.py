@@ -105,6 +105,10 @@ class Task:
         return "free_road"
 
 
+#: The episode ends (``EpisodeEnd.update``'s reason, infos' ``end``) that are failures.
+FAILURE_ENDS = ("collision", "off_road")
+
+
 class EpisodeEnd:
     """Tracks one episode's motor steps and says when it ends.
 

@@ -151,6 +151,12 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     assert any(d.startswith("the advisor labels every motor step of phase 3 without") for d in ours)
     assert any(d.startswith("phase 3 ends with 10 calibration episodes") for d in ours), ours
     assert not any("gist" in d or "stop learning" in d for d in ours), ours
+    assert not any("a wrong stop costs" in d for d in ours), "the recipe keeps the penalty"
+    cheap = departures(load_scenario("paper", **{
+        "learner.acl.calibration_penalty": 35.0, "learner.acl.calibration_failure_weight": 10.0,
+    }))  # fmt: skip
+    assert any(d.endswith("there a wrong stop costs 35, and 10 times as much in the 40 motor "
+                          "steps before leaving the road or colliding") for d in cheap), cheap
     paper = departures(load_scenario("paper", **{
         "phases.advisor_labels": [], "phases.phase2_min_episodes": 1,
         "phases.phase2_max_episodes": 4, "phases.phase3_calibration_episodes": 0,

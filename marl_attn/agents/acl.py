@@ -57,11 +57,12 @@ from marl_attn.agents.critic import KalmanCritic
 from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.mixture import Mixture
 from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
+from marl_attn.task import FAILURE_ENDS
 
 FORMAT = "marl_attn.acl/1"
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
+CALIBRATION_FAILURE_HORIZON = 40  # motor steps before a failure that a failure weight weighs
 PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
-FAILURES = ("off_road", "collision")  # episode ends (infos' "end") that weigh the lessons
 
 
 class _Context:
@@ -114,7 +115,7 @@ class ACLAgent:
         calibration_q: float = CALIBRATION_Q,
         calibration_penalty: float | None = None,
         calibration_failure_weight: float = 1.0,
-        calibration_failure_horizon: int = 40,
+        calibration_failure_horizon: int = CALIBRATION_FAILURE_HORIZON,
         seed: int | None = 0,
     ):
         config = dict(locals())
@@ -285,7 +286,7 @@ class ACLAgent:
         # The episode is over: a wrong stop in its last calibration_failure_horizon motor
         # steps before leaving the road or colliding weighs calibration_failure_weight times.
         cfg = self.config
-        failed = end in FAILURES
+        failed = end in FAILURE_ENDS
         first_weighed = len(self._held) - cfg["calibration_failure_horizon"]
         for k, (held_sets, held_beliefs) in enumerate(self._held):
             weigh = failed and k >= first_weighed
