@@ -2,7 +2,8 @@
 
 Subcommands: ``train [SCENARIO]`` trains the three phases and writes the report;
 ``evaluate RUN_DIR`` / ``plot RUN_DIR`` redo a run's evaluation or figures;
-``sweep SCENARIO...`` runs many trainings as Ray tasks and one report;
+``sweep SCENARIO...`` runs many trainings as Ray tasks and one report; ``compare
+SWEEP_DIR...`` draws several sweeps' variants side by side;
 ``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
 draws the road and the robot's camera view; ``teleop`` lets a person drive phase 1 at the
 keyboard or join a run as the corrector (:mod:`marl_attn.teleop`); ``bench world`` /
@@ -111,6 +112,27 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--quick", action="store_true", help="short schedules (tests, tutorials)")
     w.add_argument("--retries", type=int, default=2, help="further attempts of a failing run")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    from marl_attn.sweep_report import HEADLINE
+
+    c = sub.add_parser(
+        "compare",
+        help="several sweeps side by side: a figure of two headline numbers, a table of medians",
+        description="Draw every variant (scenario and parameter values) of the given sweep "
+        "directories as its seeds and its median on two headline numbers (default: ACL "
+        "consultations against collisions; a cross marks a seed under one lap), and print a "
+        "markdown table of the medians. Example: marl-attn compare runs/sweepA runs/sweepB "
+        "--label recipe --label 'penalty 50' --bar 2.5,0.1 --out frontier.png",
+    )
+    c.add_argument("sweeps", nargs="+", metavar="SWEEP_DIR", help="directories of marl-attn sweep")
+    c.add_argument("--out", default="compare.png", help="PNG file to write (default compare.png)")
+    c.add_argument(
+        "--label", action="append", default=[], metavar="NAME",
+        help="name the variants in order (one per variant; default: the parameter values)",
+    )  # fmt: skip
+    c.add_argument("--x", default="acl_consultations_per_motor_step", choices=list(HEADLINE))
+    c.add_argument("--y", default="acl_collisions_per_episode", choices=list(HEADLINE))
+    c.add_argument("--bar", default=None, metavar="X,Y", help="draw a target's lines, e.g. 2.5,0.1")
     return ap
 
 
@@ -267,6 +289,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f"sweep: {c['done']} of {c['runs']} runs done, {c['failed']} failed; "
                   f"report in {args.out}/{REPORT}")  # fmt: skip
             return 1 if c["failed"] else 0
+        if args.command == "compare":
+            from marl_attn import compare
+
+            bar = compare.parse_bar(args.bar)
+            found = compare.variants(args.sweeps, args.label)
+            path = compare.figure(found, args.out, x=args.x, y=args.y, bar=bar)
+            print(compare.table(found), end="")
+            print(f"wrote {path}")
+            return 0
         if args.command in ("evaluate", "plot"):
             from marl_attn.run_files import evaluate_run, plot_run
 

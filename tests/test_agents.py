@@ -339,6 +339,50 @@ def test_a_gap_stop_loss_charges_a_mismatch_by_how_sure_the_seven_beliefs_are(ti
         assert stops["gap"] > -10, "a hesitant teacher's mismatch costs less than 10"
 
 
+@pytest.mark.parametrize(
+    "label, expected",
+    [(0, 0.0), (1, -100.0), (3, -100.0), (None, -100.0)],
+)
+def test_an_either_stop_loss_does_not_charge_a_stop_that_does_what_the_advisor_said(
+    label, expected
+):  # fmt: skip
+    """MN says action 0, the seven-belief product action 1. A stop at MN misses the product;
+    with ``stop_loss="either"`` it is right when the advisor's label was 0 (the product was
+    the one wrong), and charged when the label was the product's action, a third action, or
+    missing (as ``miss``). A stop at MN and LN, where the product's action 1 wins, is right
+    whatever the label."""
+    mn = np.array([0.6, 0.1, 0.1, 0.1, 0.1])
+    ln = np.array([0.02, 0.9, 0.02, 0.04, 0.02])
+    beliefs = np.stack([mn, ln] + [np.full(5, 0.2)] * 5)
+    assert int(np.argmax(product_of_beliefs(beliefs))) == 1
+    agent = ACLAgent(stop_loss="either", seed=0)
+    att = np.zeros(7, dtype=bool)
+    att[0] = True
+    both = att.copy()
+    both[1] = True
+    info = {"motor_step": True, "lde_beliefs": beliefs, "advisor_action": label}
+    for k in range(400):
+        c = Consultations(gist=0)
+        c.consult(0, mn)
+        if k % 2:  # half the decisions go on to LN before stopping
+            obs = _obs(c)
+            c.consult(1, ln)
+            agent.learn(obs, 1, -2.0, _obs(c), False, False, {"motor_step": False})
+        agent.learn(_obs(c), 8, 0.0, _obs(c), False, False, info)
+    stop_mn = float(agent.values(att, mn)[7])
+    stop_both = float(agent.values(both, product_of_beliefs(np.stack([mn, ln])))[7])
+    assert stop_mn == pytest.approx(expected, abs=2.0), (label, stop_mn)
+    assert stop_both == pytest.approx(0.0, abs=2.0), (label, stop_both)
+    # consulting LN from MN costs 2 and then stops right: worth it only where MN is charged
+    assert float(agent.values(att, mn)[1]) == pytest.approx(-2.0, abs=2.0)
+
+
+def test_the_stop_loss_must_be_one_of_three():
+    with pytest.raises(ValueError, match="stop_loss 'miss', 'gap' or 'either'; got .*"
+                       "stop_loss='advisor'"):  # fmt: skip
+        ACLAgent(stop_loss="advisor")
+
+
 def _stop_values_after_an_episode_of_misses(agent: ACLAgent, end: str, held: list) -> tuple:
     """30 motor steps with MN saying action 0, then 10 with MN saying action 1; every step a
     stop at MN that misses the seven-belief product's action 2. The last step's info says how

@@ -119,6 +119,21 @@ def test_a_quick_sweep_reports_every_run_with_its_own_numbers(swept):
     assert (out / "sweep_fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_compare_draws_the_real_sweeps_variants_with_the_medians_of_its_report(
+    swept, tmp_path, capsys
+):  # fmt: skip
+    out, index = swept
+    assert main(["compare", str(out), "--out", str(tmp_path / "c.png")]) == 0
+    text = capsys.readouterr().out
+    for g in index["groups"][:2]:  # paper and winding; the broken file's runs all failed
+        cells = [f"{g['metrics'][k]['median']:.2f}" for k in (
+            "acl_consultations_per_motor_step", "acl_collisions_per_episode",
+            "acl_laps_per_episode")]  # fmt: skip
+        assert f"| {g['scenario']}: {PARAM} | 2 | " + " | ".join(cells) + " |" in text
+    assert "broken" not in text
+    assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_a_failing_run_is_kept_with_its_error_while_the_others_finish(swept):
     out, index = swept
     runs = _runs(index)

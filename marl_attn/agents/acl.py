@@ -19,7 +19,11 @@ Learning (``mode``):
   costs, every LDE gives a belief every step): stop (or motor m) -> ``-penalty`` if its
   action differs from the all-7 product's action, else 0 (``stop_loss="gap"``: ``-penalty``
   x (the all-7 product's probability of its own action - of the stop's action), so a
-  mismatch where the seven beliefs themselves hesitate costs little); consult i ->
+  mismatch where the seven beliefs themselves hesitate costs little; ``stop_loss="either"``:
+  a stop is wrong only if its action differs from both the all-7 product's and the advisor's
+  label of that step, infos' ``advisor_action``, where one is given: the product is the
+  teacher the consulted beliefs can match, the label says when the product itself is wrong,
+  and a stop that does what the advisor would is not charged then); consult i ->
   ``cost_i + max over allowed options of Q(s + i)``. With ``extra_sets`` = k, k random
   supersets of the decision's first attended set get the same targets too (off-policy: every
   LDE's belief is known afterwards, so any attended set can be scored).
@@ -121,10 +125,10 @@ class ACLAgent:
         config = dict(locals())
         if (mode not in ("hindsight", "td") or motor not in ("product", "learned")
                 or state not in ("fused", "beliefs")
-                or stop_loss not in ("miss", "gap")):  # fmt: skip
+                or stop_loss not in ("miss", "gap", "either")):  # fmt: skip
             raise ValueError(
                 f"ACL mode must be 'hindsight' or 'td', motor 'product' or 'learned', state "
-                f"'fused' or 'beliefs' and stop_loss 'miss' or 'gap'; got mode={mode!r}, "
+                f"'fused' or 'beliefs' and stop_loss 'miss', 'gap' or 'either'; got mode={mode!r}, "
                 f"motor={motor!r}, state={state!r}, stop_loss={stop_loss!r}"
             )
         if calibration_failure_weight < 1.0 or calibration_failure_horizon < 1:
@@ -274,12 +278,14 @@ class ACLAgent:
         if not info.get("motor_step"):
             return
         beliefs = np.asarray(info["lde_beliefs"], dtype=float)
+        label = info.get("advisor_action")
+        label = None if label is None else int(label)
         sets = list(self._trace)
         self._trace.clear()
         if not (self.calibrating and self.config["calibration_failure_weight"] > 1.0):
-            self._lesson(sets, beliefs, self.penalty)
+            self._lesson(sets, beliefs, self.penalty, label)
             return
-        self._held.append((sets, beliefs.copy()))
+        self._held.append((sets, beliefs.copy(), label))
         end = info.get("end")
         if not end:
             return
@@ -288,14 +294,16 @@ class ACLAgent:
         cfg = self.config
         failed = end in FAILURE_ENDS
         first_weighed = len(self._held) - cfg["calibration_failure_horizon"]
-        for k, (held_sets, held_beliefs) in enumerate(self._held):
+        for k, (held_sets, held_beliefs, held_label) in enumerate(self._held):
             weigh = failed and k >= first_weighed
             pen = self.penalty * (cfg["calibration_failure_weight"] if weigh else 1.0)
-            self._lesson(held_sets, held_beliefs, pen)
+            self._lesson(held_sets, held_beliefs, pen, held_label)
         self._held.clear()
 
-    def _lesson(self, sets: list[np.ndarray], beliefs: np.ndarray, penalty: float) -> None:
-        """One motor step's hindsight targets for the attended sets of its decision."""
+    def _lesson(self, sets: list[np.ndarray], beliefs: np.ndarray, penalty: float,
+                label: int | None = None) -> None:  # fmt: skip
+        """One motor step's hindsight targets for the attended sets of its decision (``label``:
+        the advisor's action that step, if given)."""
         all7 = product_of_beliefs(beliefs)
         teacher = int(np.argmax(all7))
         self.teacher_counts[teacher] += 1
@@ -305,7 +313,7 @@ class ACLAgent:
         else:
             sets.reverse()
         for att in sets:
-            self._hindsight_targets(att, beliefs, teacher, all7, penalty)
+            self._hindsight_targets(att, beliefs, teacher, all7, penalty, label)
         self.decisions += 1
 
     def _extra_sets(self, first: np.ndarray) -> list[np.ndarray]:
@@ -337,22 +345,27 @@ class ACLAgent:
         share = self.teacher_counts[teacher] / self.teacher_counts.sum()
         return penalty / (N_MOTOR * share)
 
-    def _loss(self, action: int, teacher: int, all7: np.ndarray) -> float:
-        """A stop on ``action``, against the all-7 product ``all7`` (argmax ``teacher``)."""
-        if self.config["stop_loss"] == "gap":
+    def _loss(self, action: int, teacher: int, all7: np.ndarray, label: int | None) -> float:
+        """A stop on ``action``, against the all-7 product ``all7`` (argmax ``teacher``) and,
+        with ``stop_loss="either"``, the advisor's ``label`` (None: none given)."""
+        loss = self.config["stop_loss"]
+        if loss == "gap":
             return float(all7[teacher] - all7[action])
+        if loss == "either" and action == label:
+            return 0.0
         return float(action != teacher)
 
     def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int,
-                           all7: np.ndarray, penalty: float) -> None:  # fmt: skip
+                           all7: np.ndarray, penalty: float,
+                           label: int | None = None) -> None:  # fmt: skip
         fused = self._fused(beliefs, att)
         targets: dict[int, float] = {}
         pen = self._penalty(teacher, penalty)
         if self.motor == "product":
-            targets[N_LDES] = -pen * self._loss(int(np.argmax(fused)), teacher, all7)
+            targets[N_LDES] = -pen * self._loss(int(np.argmax(fused)), teacher, all7, label)
         else:
             for m in range(N_MOTOR):
-                targets[N_LDES + m] = -pen * self._loss(m, teacher, all7)
+                targets[N_LDES + m] = -pen * self._loss(m, teacher, all7, label)
         for i in np.flatnonzero(~att):
             nxt = att.copy()
             nxt[i] = True
