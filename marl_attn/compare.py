@@ -107,10 +107,13 @@ def figure(found: list[dict], path, x: str = TABLE[0], y: str = TABLE[1], bar=No
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ValueError(f"--out {path}: the figure is a PNG file (name it .png)")
-    fig = _figure(7.5, 4.8)
+    from matplotlib import colormaps
+
+    fig = _figure(11.0, 5.0)
     ax = fig.add_subplot(1, 1, 1)
+    tab20 = colormaps["tab20"]
     for i, v in enumerate(found):
-        col = f"C{i % 10}"
+        col = f"C{i}" if len(found) <= 10 else tab20(i % 20)
         triples = zip(v["values"][x], v["values"][y], v["values"][LAPS], strict=True)
         pts = [(a, b, lap) for a, b, lap in triples if a is not None and b is not None]
         ok = [(a, b) for a, b, lap in pts if lap is None or lap >= 1.0]
@@ -133,7 +136,7 @@ def figure(found: list[dict], path, x: str = TABLE[0], y: str = TABLE[1], bar=No
     ax.set_ylabel(HEADLINE_TITLES[y])
     ax.set_title("small marks: the seeds (x: under 1 lap), large: the medians over seeds",
                  fontsize=9)  # fmt: skip
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the axes
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     _save_fig(fig, path)

@@ -60,6 +60,7 @@ def departures(scenario) -> list[str]:
         "the LDEs learn the advisor's actions as demonstrations (u = 1) in phase 1 and at a "
         "much smaller rate from TD-weighted motor rewards afterwards"
     )
+    out.extend(_imitation(lrn))
     frozen = [
         kind
         for kind, hyper in (("vision", lrn.vision), ("IR", lrn.ir))
@@ -101,6 +102,27 @@ def departures(scenario) -> list[str]:
     if scenario.phases.phase2_fusion != "max_expertness":
         out.append(f"phase 2 fuses by {scenario.phases.phase2_fusion}, not the max rule")
     return out
+
+
+def _imitation(lrn) -> list[str]:
+    """How the LDEs weigh a lesson against the product of all seven beliefs
+    (``ensemble_boost``, :class:`marl_attn.agents.lde.LDEAgent`; 1 unless the scenario says)."""
+    boosts = {
+        kind: 1.0 if hyper.ensemble_boost is None else float(hyper.ensemble_boost)
+        for kind, hyper in (("vision", lrn.vision), ("IR", lrn.ir))
+    }
+    if not any(boosts.values()):
+        return []
+    if len(set(boosts.values())) == 1:
+        weight = f"weight {boosts['vision']:g}"
+    else:
+        weight = ", ".join(f"{k} {v:g}" for k, v in boosts.items())
+    plain = "" if min(boosts.values()) >= 1.0 else ", the rest of each lesson plain imitation"
+    return [
+        "the LDEs imitate the advisor as factors of the product of all seven beliefs "
+        f"(product-aware imitation, {weight}{plain}: a lesson weighs by how wrong the product "
+        "was), not each on its own as the paper's learn"
+    ]
 
 
 def _demo_departure(runner) -> list[str]:

@@ -43,12 +43,16 @@ physics:
 # This project's recipe (measured in issue 5; every run's report lists these departures from
 # the paper). The paper's own variant: --set phases.advisor_labels=[]
 # --set phases.phase2_min_episodes=1 --set phases.phase2_max_episodes=4
-# --set phases.phase3_calibration_episodes=0
+# --set phases.phase3_calibration_episodes=0 --set learner.vision.ensemble_boost=0
+# --set learner.ir.ensemble_boost=0
 learner:
   # larger partitions for the LDEs (120 components by default): with 40 phase-1 episodes the
-  # seven-LDE product drives as well as the full observer
-  vision: {k_max: 300}
-  ir: {k_max: 300}
+  # seven-LDE product drives as well as the full observer. Each lesson half product-aware
+  # (weighed by how wrong the product of all seven was), half plain imitation: each LDE's
+  # belief then means something on its own (MN's argmax agrees with the seven-LDE product
+  # 85% of the time, 14% with fully product-aware lessons), and the ACL stops earlier
+  vision: {k_max: 300, ensemble_boost: 0.5}
+  ir: {k_max: 300, ensemble_boost: 0.5}
 phases:
   phase1_episodes: 40
   # no phase 2: the max-expertness fusion drives off the road within steps, and its TD
@@ -59,8 +63,8 @@ phases:
   # paper's way), from the advisor's labels of the states the ACL drives into (DAgger)
   advisor_labels: [3]
   phase3_episodes: 40
-  # then 10 episodes calibrate the ACL on the LDEs it is evaluated with: the LDEs no longer
+  # then 20 episodes calibrate the ACL on the LDEs it is evaluated with: the LDEs no longer
   # learn, the ACL learns from each episode after it ends and its values forget slower
   # (learned online, every label was imitated at once and the next step's beliefs already
   # said the advisor's action: phase 3 drove far better than the frozen policies could)
-  phase3_calibration_episodes: 10
+  phase3_calibration_episodes: 20

@@ -109,3 +109,11 @@ def test_a_directory_that_is_no_sweep_or_has_no_finished_run_is_one_line(tmp_pat
     assert capsys.readouterr().err == f"marl-attn compare: no finished run in {failed}\n"
     assert not (tmp_path / "f.png").exists()
     assert json.loads((failed / "sweep.json").read_text())["counts"]["failed"] == 1
+
+
+def test_eleven_variants_of_one_sweep_are_drawn_with_the_bar(tmp_path):
+    runs = [_run(0, {"learner.acl.penalty": p}, 2.0 + p / 100, 0.0, 1.5) for p in range(11)]
+    found = compare.variants([_sweep(tmp_path / "many", runs)])
+    assert len(found) == 11
+    out = compare.figure(found, tmp_path / "many.png", bar=(2.5, 0.1))
+    assert out.read_bytes()[:8] == PNG

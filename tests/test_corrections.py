@@ -126,8 +126,10 @@ def _phase2(tmp_path, corrections: bool, quick: bool, episodes: int) -> dict:
         "phases.phase2_min_episodes": episodes, "phases.phase2_max_episodes": episodes,
         "phases.quick.phase2_episodes": episodes, "phases.phase2_tolerance": 0.0,
         # the LDEs these numbers were measured with (the bundled recipe now uses 300
-        # components, with which this one-episode phase 1 leaves the road before any robot)
+        # components and half product-aware lessons, with which this one-episode phase 1
+        # leaves the road before any robot)
         "learner.vision.k_max": 120, "learner.ir.k_max": 120,
+        "learner.vision.ensemble_boost": 1.0, "learner.ir.ensemble_boost": 1.0,
     })  # fmt: skip
     run = tmp_path / f"corrections-{corrections}"
     Runner(sc, run, seed=0, quick=quick).run(pause_at=3)

@@ -149,7 +149,7 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     ours = departures(load_scenario("paper"))
     assert any(d.startswith("there is no phase 2 (phases.phase2_max_episodes: 0") for d in ours)
     assert any(d.startswith("the advisor labels every motor step of phase 3 without") for d in ours)
-    assert any(d.startswith("phase 3 ends with 10 calibration episodes") for d in ours), ours
+    assert any(d.startswith("phase 3 ends with 20 calibration episodes") for d in ours), ours
     assert not any("gist" in d or "stop learning" in d for d in ours), ours
     assert not any("a wrong stop costs" in d for d in ours), "the recipe keeps the penalty"
     cheap = departures(load_scenario("paper", **{
@@ -160,8 +160,21 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     paper = departures(load_scenario("paper", **{
         "phases.advisor_labels": [], "phases.phase2_min_episodes": 1,
         "phases.phase2_max_episodes": 4, "phases.phase3_calibration_episodes": 0,
+        "learner.vision.ensemble_boost": 0.0, "learner.ir.ensemble_boost": 0.0,
     }))  # fmt: skip
-    assert not any("phase 2" in d or "labels" in d or "calibration" in d for d in paper), paper
+    assert not any("phase 2" in d or "labels" in d or "calibration" in d or "product-aware" in d
+                   for d in paper), paper  # fmt: skip
+    imitation = [d for d in ours if "product-aware imitation" in d]
+    assert imitation == ["the LDEs imitate the advisor as factors of the product of all seven "
+                         "beliefs (product-aware imitation, weight 0.5, the rest of each lesson "
+                         "plain imitation: a lesson weighs by how wrong the product was), not "
+                         "each on its own as the paper's learn"], ours  # fmt: skip
+    plain = departures(load_scenario("paper", **{
+        "learner.vision.ensemble_boost": 0.0, "learner.ir.ensemble_boost": 0.0,
+    }))  # fmt: skip
+    assert not any("product-aware" in d for d in plain), plain
+    mixed = departures(load_scenario("paper", **{"learner.vision.ensemble_boost": 1.0}))
+    assert any("(product-aware imitation, vision 1, IR 0.5, the rest" in d for d in mixed)
     frozen = departures(load_scenario("paper", **{
         "perception.gist": ["lde_mn", "lde_ir"], "learner.vision.learn_in_phase3": False,
     }))  # fmt: skip
@@ -212,7 +225,11 @@ def _phase3_episode(sc, run, **kw):
 
 
 def test_learning_after_the_episode_drives_as_frozen_and_then_learns(tmp_path):
-    sc = load_scenario("paper")
+    # fully product-aware LDEs: the quick schedule's then drive the 150 steps without a failure
+    # (with the recipe's half product-aware lessons this drive leaves the road at step 64)
+    sc = load_scenario("paper", **{
+        "learner.vision.ensemble_boost": 1.0, "learner.ir.ensemble_boost": 1.0,
+    })  # fmt: skip
     run = tmp_path / "r"
     Runner(sc, run, seed=0, quick=True).run(pause_at=3)
     frozen, _ = _phase3_episode(sc, run, learn=False)
