@@ -125,7 +125,8 @@ def figure(found: list[dict], path, x: str = TABLE[0], y: str = TABLE[1], bar=No
         mx, my, ml = (_median(v["values"][k]) for k in (x, y, LAPS))
         if mx is not None and my is not None:
             laps = "" if ml is None else f": {ml:.2f} laps"
-            ax.scatter([mx], [my], s=120, color=col, edgecolor="k", label=f"{v['label']}{laps}")
+            ax.scatter([mx], [my], s=120, color=col, edgecolor="k", label=f"{v['label']}{laps}",
+                       zorder=3 + len(found) - i)  # the first variant on top  # fmt: skip
     if bar is not None:
         bx, by = bar
         ax.axvline(bx, color="grey", ls="--", lw=1)
