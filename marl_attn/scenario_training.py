@@ -59,10 +59,12 @@ class LearnerHyper(_Hyper):
     rl_eta: float | None = Field(None, gt=0, description="rate of TD-weighted actions")
     learn_in_phase3: bool | None = Field(None, description="LDEs keep learning in phase 3")
     ensemble_boost: float | None = Field(
-        None, ge=0, description="product-aware imitation weight (0: plain imitation)"
-    )
+        None, ge=0, le=1,
+        description="the share of each lesson that is product-aware imitation (0: plain "
+        "imitation, 1: fully product-aware)",
+    )  # fmt: skip
     ensemble_contrast: float | None = Field(
-        None, ge=0, description="how strongly actions the product wrongly preferred shrink"
+        None, ge=0, le=1, description="how strongly actions the product wrongly preferred shrink"
     )
 
 

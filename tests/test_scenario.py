@@ -522,3 +522,13 @@ def test_an_obstacle_within_the_start_jitter_is_on_the_robot(tmp_path):
         f"{name}:5: obstacles[0].arc_length: the obstacle sits on the stretch the robot may "
         "start on (robot.start and its jitter): their centres are 0.052 m apart"
     ), lines[0]
+
+
+def test_the_ldes_product_aware_share_is_a_share():
+    with pytest.raises(ScenarioError) as info:
+        load("paper", {"learner.vision.ensemble_boost": 1.5, "learner.ir.ensemble_boost": -0.1})
+    assert info.value.problems == [
+        "override: learner.vision.ensemble_boost: must be at most 1 (got 1.5)",
+        "override: learner.ir.ensemble_boost: must be at least 0 (got -0.1)",
+    ]
+    assert load("paper").learner.vision.ensemble_boost == 0.5, "the bundled recipe's share"
