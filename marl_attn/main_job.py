@@ -46,10 +46,17 @@ def departures(scenario) -> list[str]:
         out.append(f"the gist (default consultations) is {gist}, not the paper's lde_mn")
     mode = lrn.acl.mode or "hindsight"
     if mode == "hindsight":
+        wrong = {
+            "miss": "a stop is wrong when its action differs from the product of all seven "
+            "beliefs",
+            "gap": "a stop whose action differs from that of the product of all seven beliefs "
+            "costs the penalty times the product's probability gap between the two actions",
+            "either": "a stop is wrong when its action differs from both the product of all "
+            "seven beliefs and the advisor's label",
+        }[lrn.acl.stop_loss or "miss"]
         out.append(
             "the ACL's consultation values are learned from hindsight targets (every LDE's "
-            "belief is known after each decision; a stop is wrong when its action differs "
-            "from the product of all seven beliefs), not from returns alone"
+            f"belief is known after each decision; {wrong}), not from returns alone"
         )
     if (lrn.acl.motor or "product") == "product":
         out.append(

@@ -164,6 +164,13 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     }))  # fmt: skip
     assert not any("phase 2" in d or "labels" in d or "calibration" in d or "product-aware" in d
                    for d in paper), paper  # fmt: skip
+    assert "a stop is wrong when its action differs from the product of all seven beliefs)" in (
+        " ".join(ours))  # fmt: skip
+    either = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "either"})))
+    assert ("a stop is wrong when its action differs from both the product of all seven "
+            "beliefs and the advisor's label), not from returns alone") in either  # fmt: skip
+    gap = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "gap"})))
+    assert "costs the penalty times the product's probability gap between the two" in gap
     imitation = [d for d in ours if "product-aware imitation" in d]
     assert imitation == ["the LDEs imitate the advisor as factors of the product of all seven "
                          "beliefs (product-aware imitation, weight 0.5, the rest of each lesson "
