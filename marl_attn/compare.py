@@ -11,9 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
-from marl_attn.sweep_report import HEADLINE, HEADLINE_TITLES, INDEX
+from marl_attn.sweep_report import HEADLINE, HEADLINE_TITLES, INDEX, by_variant, median_iqr
 
 LAPS = "acl_laps_per_episode"
 TABLE = (
@@ -47,14 +45,9 @@ def variants(directories, labels=None) -> list[dict]:
     headline number per seed (None where a run did not report it)."""
     out = []
     for d in directories:
-        groups: dict[str, list[dict]] = {}
-        for r in _read_index(Path(d))["runs"]:
-            if r.get("status") != "done":
-                continue
-            key = json.dumps([r.get("scenario"), r.get("params", {})], sort_keys=True)
-            groups.setdefault(key, []).append(r)
-        for runs in groups.values():
-            params = runs[0].get("params") or {}
+        done = [r for r in _read_index(Path(d))["runs"] if r.get("status") == "done"]
+        for runs in by_variant(done):
+            params = runs[0]["params"] or {}
             name = ", ".join(f"{k}={v}" for k, v in params.items()) or "the scenario as it is"
             out.append(
                 {
@@ -79,8 +72,8 @@ def variants(directories, labels=None) -> list[dict]:
 
 
 def _median(values) -> float | None:
-    vals = [v for v in values if v is not None]
-    return float(np.median(vals)) if vals else None
+    stats = median_iqr(values)
+    return None if stats is None else stats["median"]
 
 
 def table(found: list[dict]) -> str:

@@ -14,6 +14,7 @@ from datetime import datetime
 from pathlib import Path
 
 from marl_attn.agents.acl import CALIBRATION_FAILURE_HORIZON, CALIBRATION_Q
+from marl_attn.agents.lde import ENSEMBLE_BOOST
 
 PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "phase 3 (ACL)"}
 
@@ -113,9 +114,10 @@ def departures(scenario) -> list[str]:
 
 def _imitation(lrn) -> list[str]:
     """How the LDEs weigh a lesson against the product of all seven beliefs
-    (``ensemble_boost``, :class:`marl_attn.agents.lde.LDEAgent`; 1 unless the scenario says)."""
+    (``ensemble_boost``, :class:`marl_attn.agents.lde.LDEAgent`; its default unless the
+    scenario says)."""
     boosts = {
-        kind: 1.0 if hyper.ensemble_boost is None else float(hyper.ensemble_boost)
+        kind: ENSEMBLE_BOOST if hyper.ensemble_boost is None else float(hyper.ensemble_boost)
         for kind, hyper in (("vision", lrn.vision), ("IR", lrn.ir))
     }
     if not any(boosts.values()):

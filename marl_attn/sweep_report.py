@@ -34,7 +34,7 @@ HEADLINE_TITLES = {
 }
 
 
-def _stats(values) -> dict | None:
+def median_iqr(values) -> dict | None:
     """Median and interquartile range (linear interpolation) of the values, and their count."""
     vals = [v for v in values if v is not None]
     if not vals:
@@ -65,13 +65,19 @@ def _phase3_start(runs: list[dict]) -> float | None:
     return float(np.median(starts)) if starts else None
 
 
-def groups(runs: list[dict]) -> list[dict]:
-    """Per scenario and parameter values (in plan order): headline stats over seeds, Fig. 4."""
+def by_variant(runs: list[dict]) -> list[list[dict]]:
+    """The runs grouped per scenario and parameter values, in plan order (a variant's seeds)."""
     by: dict[tuple, list[dict]] = {}
     for r in runs:
         by.setdefault((r["scenario"], json.dumps(r["params"], sort_keys=True)), []).append(r)
+    return list(by.values())
+
+
+def groups(runs: list[dict]) -> list[dict]:
+    """Per scenario and parameter values (in plan order): headline stats over seeds, Fig. 4."""
     out = []
-    for (scenario, _), rs in by.items():
+    for rs in by_variant(runs):
+        scenario = rs[0]["scenario"]
         done = [r for r in rs if r["status"] == "done"]
         out.append(
             {
@@ -81,7 +87,7 @@ def groups(runs: list[dict]) -> list[dict]:
                 "done": len(done),
                 "failed": sum(r["status"] == "failed" for r in rs),
                 "seeds": [r["seed"] for r in done],
-                "metrics": {k: _stats(r["metrics"].get(k) for r in done) for k in HEADLINE},
+                "metrics": {k: median_iqr(r["metrics"].get(k) for r in done) for k in HEADLINE},
                 "fig4": _band([r["reward_per_motor_step"] for r in done]),
                 "phase3_start": _phase3_start(done),
             }

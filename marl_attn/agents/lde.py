@@ -18,6 +18,7 @@ from marl_attn.agents.learner import BayesianPartitionLearner
 from marl_attn.fusion import product_of_beliefs
 
 N_MOTOR = 5
+ENSEMBLE_BOOST = 1.0  # the share of a lesson that is product-aware, unless the scenario says
 
 #: Defaults per kind of agent (reference/learner.md, round 2): small components for the
 #: concentrated colour fractions, wider for IR, many components for the full observer.
@@ -38,7 +39,7 @@ class LDEAgent:
         demo_eta: float = 0.5,
         rl_eta: float = 0.02,
         learn_in_phase3: bool = True,
-        ensemble_boost: float = 1.0,
+        ensemble_boost: float = ENSEMBLE_BOOST,
         ensemble_contrast: float = 1.0,
         is_full_observer: bool = False,
         **hyperparameters,
