@@ -54,6 +54,8 @@ def departures(scenario) -> list[str]:
             "costs the penalty times the product's probability gap between the two actions",
             "either": "a stop is wrong when its action differs from both the product of all "
             "seven beliefs and the advisor's label",
+            "fixable": "a stop is wrong when its action differs from the product of all seven "
+            "beliefs and the product's action is the advisor's label",
         }[lrn.acl.stop_loss or "miss"]
         out.append(
             "the ACL's consultation values are learned from hindsight targets (every LDE's "

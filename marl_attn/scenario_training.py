@@ -83,12 +83,14 @@ class ACLHyper(_Hyper):
         "numbers) or their beliefs side by side (5 per consulted LDE)",
     )
     penalty: float | None = Field(None, ge=0, description="hindsight: a wrong stop's cost")
-    stop_loss: Literal["miss", "gap", "either"] | None = Field(
+    stop_loss: Literal["miss", "gap", "either", "fixable"] | None = Field(
         None,
         description="hindsight: a wrong stop costs the penalty (miss), or the penalty x the "
         "seven beliefs' product's probability gap between its action and the stop's (gap), "
         "or the penalty only if its action is neither the product's nor the advisor's label "
-        "(either; needs phases.advisor_labels, else as miss)",
+        "(either), or only if it misses the product's action and that is the advisor's label "
+        "(fixable: consulting all seven would have fixed it); either and fixable need "
+        "phases.advisor_labels, else as miss",
     )
     gamma: float | None = Field(None, ge=0, le=1, description="discount across motor steps")
     gamma_mental: float | None = Field(None, ge=0, le=1, description="across consultations")

@@ -377,9 +377,51 @@ def test_an_either_stop_loss_does_not_charge_a_stop_that_does_what_the_advisor_s
     assert float(agent.values(att, mn)[1]) == pytest.approx(-2.0, abs=2.0)
 
 
-def test_the_stop_loss_must_be_one_of_three():
-    with pytest.raises(ValueError, match="stop_loss 'miss', 'gap' or 'either'; got .*"
-                       "stop_loss='advisor'"):  # fmt: skip
+@pytest.mark.parametrize(
+    "label, expected",
+    [(1, -100.0), (0, 0.0), (3, 0.0), (None, -100.0)],
+)
+def test_a_fixable_stop_loss_charges_only_the_misses_the_product_would_have_got_right(
+    label, expected
+):  # fmt: skip
+    """MN says action 0, the seven-belief product action 1. With ``stop_loss="fixable"`` a
+    stop at MN is charged only when the product's action was the advisor's label (1):
+    consulting all seven would have fixed it. Where the label was MN's own action (0) or a
+    third action (3, where ``either`` charges it) the product was wrong too, and the stop is
+    not charged; without a label it is charged as ``miss``. A stop at MN and LN, on the
+    product's action, is right whatever the label."""
+    mn = np.array([0.6, 0.1, 0.1, 0.1, 0.1])
+    ln = np.array([0.02, 0.9, 0.02, 0.04, 0.02])
+    beliefs = np.stack([mn, ln] + [np.full(5, 0.2)] * 5)
+    assert int(np.argmax(product_of_beliefs(beliefs))) == 1
+    agent = ACLAgent(stop_loss="fixable", seed=0)
+    att = np.zeros(7, dtype=bool)
+    att[0] = True
+    both = att.copy()
+    both[1] = True
+    info = {"motor_step": True, "lde_beliefs": beliefs, "advisor_action": label}
+    for k in range(400):
+        c = Consultations(gist=0)
+        c.consult(0, mn)
+        if k % 2:
+            obs = _obs(c)
+            c.consult(1, ln)
+            agent.learn(obs, 1, -2.0, _obs(c), False, False, {"motor_step": False})
+        agent.learn(_obs(c), 8, 0.0, _obs(c), False, False, info)
+    stop_mn = float(agent.values(att, mn)[7])
+    stop_both = float(agent.values(both, product_of_beliefs(np.stack([mn, ln])))[7])
+    assert stop_mn == pytest.approx(expected, abs=2.0), (label, stop_mn)
+    assert stop_both == pytest.approx(0.0, abs=2.0), (label, stop_both)
+    # the greedy ACL at MN consults on (at most -2, then a free stop) only where MN is charged
+    agent.greedy = True
+    c = Consultations(gist=0)
+    c.consult(0, mn)
+    assert (agent.act(_obs(c)) < 7) == (expected < 0), (label, agent.values(att, mn))
+
+
+def test_the_stop_loss_must_be_one_of_four():
+    with pytest.raises(ValueError, match="stop_loss 'miss', 'gap', 'either' or 'fixable'; got "
+                       ".*stop_loss='advisor'"):  # fmt: skip
         ACLAgent(stop_loss="advisor")
 
 

@@ -169,6 +169,9 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     either = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "either"})))
     assert ("a stop is wrong when its action differs from both the product of all seven "
             "beliefs and the advisor's label), not from returns alone") in either  # fmt: skip
+    fixable = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "fixable"})))
+    assert ("a stop is wrong when its action differs from the product of all seven beliefs and "
+            "the product's action is the advisor's label), not from returns alone") in fixable
     gap = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "gap"})))
     assert "costs the penalty times the product's probability gap between the two" in gap
     imitation = [d for d in ours if "product-aware imitation" in d]

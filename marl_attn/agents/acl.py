@@ -23,7 +23,11 @@ Learning (``mode``):
   a stop is wrong only if its action differs from both the all-7 product's and the advisor's
   label of that step, infos' ``advisor_action``, where one is given: the product is the
   teacher the consulted beliefs can match, the label says when the product itself is wrong,
-  and a stop that does what the advisor would is not charged then); consult i ->
+  and a stop that does what the advisor would is not charged then; ``stop_loss="fixable"``:
+  a stop is wrong only if its action differs from the all-7 product's and the product's is
+  the advisor's label: only a miss that consulting all seven would have fixed is charged,
+  so where the product itself is a coin flip against the advisor, more consultations buy
+  little); consult i ->
   ``cost_i + max over allowed options of Q(s + i)``. With ``extra_sets`` = k, k random
   supersets of the decision's first attended set get the same targets too (off-policy: every
   LDE's belief is known afterwards, so any attended set can be scored).
@@ -67,6 +71,7 @@ FORMAT = "marl_attn.acl/1"
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
 CALIBRATION_FAILURE_HORIZON = 40  # motor steps before a failure that a failure weight weighs
 PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
+STOP_LOSSES = ("miss", "gap", "either", "fixable")
 
 
 class _Context:
@@ -125,10 +130,11 @@ class ACLAgent:
         config = dict(locals())
         if (mode not in ("hindsight", "td") or motor not in ("product", "learned")
                 or state not in ("fused", "beliefs")
-                or stop_loss not in ("miss", "gap", "either")):  # fmt: skip
+                or stop_loss not in STOP_LOSSES):  # fmt: skip
             raise ValueError(
                 f"ACL mode must be 'hindsight' or 'td', motor 'product' or 'learned', state "
-                f"'fused' or 'beliefs' and stop_loss 'miss', 'gap' or 'either'; got mode={mode!r}, "
+                f"'fused' or 'beliefs' and stop_loss 'miss', 'gap', 'either' or 'fixable'; got "
+                f"mode={mode!r}, "
                 f"motor={motor!r}, state={state!r}, stop_loss={stop_loss!r}"
             )
         if calibration_failure_weight < 1.0 or calibration_failure_horizon < 1:
@@ -347,11 +353,14 @@ class ACLAgent:
 
     def _loss(self, action: int, teacher: int, all7: np.ndarray, label: int | None) -> float:
         """A stop on ``action``, against the all-7 product ``all7`` (argmax ``teacher``) and,
-        with ``stop_loss="either"``, the advisor's ``label`` (None: none given)."""
+        with ``stop_loss="either"`` or ``"fixable"``, the advisor's ``label`` (None: none
+        given, as ``"miss"``)."""
         loss = self.config["stop_loss"]
         if loss == "gap":
             return float(all7[teacher] - all7[action])
         if loss == "either" and action == label:
+            return 0.0
+        if loss == "fixable" and label is not None and teacher != label:
             return 0.0
         return float(action != teacher)
 
