@@ -26,6 +26,7 @@ REQUIRED = object()  # the default of a field that has none
 #: (a 1 m offset leaves the road) or says little.
 EXAMPLES: dict[str, Any] = {
     "learner.acl.calibration_penalty": 35.0,
+    "learner.acl.max_consultations": 4,
     "robot.start.heading": 0.1,
     "robot.start.arc_length": 2.0,
     "robot.start.lane": 1,

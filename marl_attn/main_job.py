@@ -61,6 +61,11 @@ def departures(scenario) -> list[str]:
             "the ACL's consultation values are learned from hindsight targets (every LDE's "
             f"belief is known after each decision; {wrong}), not from returns alone"
         )
+    if lrn.acl.max_consultations is not None:
+        out.append(
+            f"the ACL consults at most {lrn.acl.max_consultations} LDEs a decision, the gist "
+            "included (learner.acl.max_consultations; the paper's may consult all seven)"
+        )
     if (lrn.acl.motor or "product") == "product":
         out.append(
             "the ACL's motor action is the argmax of the product of the consulted LDEs' "

@@ -402,6 +402,12 @@ class Scenario(_Model):
                 f"perception.latency {self.perception.latency} s is not a whole number of "
                 f"physics steps of {self.physics.time_step} s"
             )
+        cap, gist = self.learner.acl.max_consultations, self.perception.gist_ldes
+        if cap is not None and cap < len(gist):
+            raise ValueError(
+                f"learner.acl.max_consultations {cap} is below the gist's {len(gist)} "
+                f"consultations ({', '.join(gist)}); raise it or shorten perception.gist"
+            )
         return self
 
 

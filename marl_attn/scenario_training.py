@@ -129,6 +129,13 @@ class ACLHyper(_Hyper):
     extra_sets: int | None = Field(
         None, ge=0, le=64, description="hindsight: random attended sets scored per decision"
     )
+    max_consultations: int | None = Field(
+        None,
+        ge=1,
+        le=7,
+        description="a budget: at most this many LDEs consulted a decision, the gist included "
+        "(then only a stop is left; null: up to all seven)",
+    )
 
 
 class Learner(_Model):

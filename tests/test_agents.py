@@ -419,6 +419,67 @@ def test_a_fixable_stop_loss_charges_only_the_misses_the_product_would_have_got_
     assert (agent.act(_obs(c)) < 7) == (expected < 0), (label, agent.values(att, mn))
 
 
+def test_a_budget_of_consultations_ends_every_decision_at_it_and_values_the_last_look_so():
+    """MN, LN and RN say action 0, MF says 1 strongly enough to carry the seven-belief
+    product: a stop without MF misses. With ``max_consultations=3`` no decision consults more
+    than three LDEs (the gist MN included), at three the greedy ACL stops even where its
+    stop's value is far below its consultations', and the targets know it: from MN and LN,
+    consulting RN leads to a set that can only stop and miss (towards -2 - 100), consulting MF
+    to one that stops right (about -1.5). Without a budget, consulting RN would be worth
+    about -2 - 1.5 (MF next)."""
+    sure0 = np.array([0.4, 0.15, 0.15, 0.15, 0.15])
+    mf = np.array([0.01, 0.96, 0.01, 0.01, 0.01])
+    beliefs = np.stack([sure0, sure0, sure0, mf] + [np.full(5, 0.2)] * 3)
+    assert int(np.argmax(product_of_beliefs(beliefs))) == 1
+    info = {"motor_step": True, "lde_beliefs": beliefs}
+    values = {}
+    for cap in (3, None):
+        agent = ACLAgent(max_consultations=cap, explore_decisions=600, seed=0)
+        counts = []
+        for _ in range(1500):
+            c = Consultations(gist=0)
+            c.consult(0, beliefs[0])
+            while True:
+                obs = _obs(c)
+                a = agent.act(obs)
+                if a >= 7:
+                    agent.learn(obs, a, 0.0, obs, False, False, info)
+                    break
+                c.consult(a, beliefs[a])
+                agent.learn(obs, a, float(agent.costs[a]), _obs(c), False, False,
+                            {"motor_step": False})  # fmt: skip
+            counts.append(c.count)
+        mn_ln = np.zeros(7, dtype=bool)
+        mn_ln[:2] = True
+        values[cap] = agent.values(mn_ln, product_of_beliefs(beliefs[:2]))
+        if cap == 3:
+            assert max(counts) == 3, np.bincount(counts)
+            agent.greedy = True
+            c = Consultations(gist=0)
+            for i in (0, 1, 2):
+                c.consult(i, beliefs[i])
+            att = c.attended.astype(bool)
+            stop = agent.values(att, product_of_beliefs(beliefs[:3]))
+            assert stop[7] < -50 and stop[3] > stop[7], stop  # a consultation looks better
+            assert agent.act(_obs(c)) >= 7  # but the budget is spent
+        else:
+            assert max(counts) == 7
+    assert values[3][2] < -50.0, values[3]  # (on its way to -102: the 3-set's stop is learned)
+    assert values[3][3] == pytest.approx(-1.5, abs=1.0), values[3]
+    assert values[None][2] == pytest.approx(-3.5, abs=1.5), values[None]
+
+
+def test_a_budget_must_lie_between_one_and_seven_and_hold_the_gist():
+    with pytest.raises(ValueError, match="max_consultations must be 1 to 7 LDEs a decision .*got 0"
+                       ):  # fmt: skip
+        ACLAgent(max_consultations=0)
+    with pytest.raises(marl_attn.scenario.ScenarioError,
+                       match="max_consultations 1 is below the gist's 2 consultations "
+                       r"\(lde_mn, lde_ir\); raise it or shorten perception.gist"):  # fmt: skip
+        marl_attn.scenario.load_scenario("paper", **{
+            "learner.acl.max_consultations": 1, "perception.gist": ["lde_mn", "lde_ir"]})
+
+
 def test_the_stop_loss_must_be_one_of_four():
     with pytest.raises(ValueError, match="stop_loss 'miss', 'gap', 'either' or 'fixable'; got "
                        ".*stop_loss='advisor'"):  # fmt: skip

@@ -172,6 +172,10 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     fixable = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "fixable"})))
     assert ("a stop is wrong when its action differs from the product of all seven beliefs and "
             "the product's action is the advisor's label), not from returns alone") in fixable
+    budget = departures(load_scenario("paper", **{"learner.acl.max_consultations": 4}))
+    assert ("the ACL consults at most 4 LDEs a decision, the gist included "
+            "(learner.acl.max_consultations; the paper's may consult all seven)") in budget
+    assert not any("at most" in d and "LDEs a decision" in d for d in ours), ours
     gap = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "gap"})))
     assert "costs the penalty times the product's probability gap between the two" in gap
     imitation = [d for d in ours if "product-aware imitation" in d]

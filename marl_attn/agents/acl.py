@@ -9,7 +9,10 @@ regression of the option value over its responsibilities per option. Options: co
 LDE i (0-6), or act: with ``motor="product"`` one ``stop`` option whose motor action is the
 argmax of the product of the consulted beliefs; with ``motor="learned"`` the five motor
 actions as options of their own.
-Every max over options is taken over the allowed ones only (the env's action mask).
+Every max over options is taken over the allowed ones only (the env's action mask). With
+``max_consultations`` = K the ACL consults at most K LDEs a decision (the gist included):
+an attended set of K allows only the stop, in acting and in every target (a budget: the
+decision must be taken within the control period).
 
 Learning (``mode``):
 
@@ -125,6 +128,7 @@ class ACLAgent:
         calibration_penalty: float | None = None,
         calibration_failure_weight: float = 1.0,
         calibration_failure_horizon: int = CALIBRATION_FAILURE_HORIZON,
+        max_consultations: int | None = None,
         seed: int | None = 0,
     ):
         config = dict(locals())
@@ -142,6 +146,11 @@ class ACLAgent:
                 f"calibration_failure_weight must be at least 1 and calibration_failure_horizon "
                 f"at least 1 motor step; got {calibration_failure_weight} and "
                 f"{calibration_failure_horizon}"
+            )
+        if max_consultations is not None and not 1 <= max_consultations <= N_LDES:
+            raise ValueError(
+                f"max_consultations must be 1 to {N_LDES} LDEs a decision (or None: no budget), "
+                f"got {max_consultations}"
             )
         if len(costs) != N_LDES:
             raise ValueError(f"costs must give {N_LDES} numbers (MN .. IR), got {len(costs)}")
@@ -224,14 +233,22 @@ class ACLAgent:
         rows = np.asarray(beliefs, dtype=float)[np.asarray(attended, dtype=bool)]
         return rows.reshape(-1) if len(rows) else np.full(N_MOTOR, 1.0 / N_MOTOR)
 
-    def _allowed(self, env_mask: np.ndarray) -> np.ndarray:
-        """Allowed options from the env's 12-action mask."""
+    def _spent(self, attended) -> bool:
+        """The attended set has used the budget ``max_consultations``: only a stop is left."""
+        cap = self.config["max_consultations"]
+        return cap is not None and int(np.count_nonzero(attended)) >= cap
+
+    def _allowed(self, env_mask: np.ndarray, attended=None) -> np.ndarray:
+        """Allowed options from the env's 12-action mask (and, given the attended set, the
+        budget: once it is spent no more consultations, where the env allows a stop)."""
         m = np.zeros(self.n_options, dtype=bool)
         m[:N_LDES] = env_mask[:N_LDES] > 0
         if self.motor == "product":
             m[N_LDES] = bool(env_mask[N_LDES:].any())
         else:
             m[N_LDES:] = env_mask[N_LDES:] > 0
+        if attended is not None and m[N_LDES:].any() and self._spent(attended):
+            m[:N_LDES] = False
         return m
 
     def _to_env(self, option: int, fused: np.ndarray) -> int:
@@ -250,7 +267,7 @@ class ACLAgent:
     def act(self, observation, info=None) -> int:
         attended = observation["attended"]
         env_mask = np.asarray(observation["action_mask"])
-        allowed = self._allowed(env_mask)
+        allowed = self._allowed(env_mask, attended)
         fused = self._fused(observation["observation"], attended)
         opts = np.flatnonzero(allowed)
         if len(opts) == 1:
@@ -336,7 +353,7 @@ class ACLAgent:
     def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray) -> float:
         """max over the options allowed in attended set ``att`` of its current Q."""
         allowed = np.ones(self.n_options, dtype=bool)
-        allowed[:N_LDES] = ~att
+        allowed[:N_LDES] = ~att & (not self._spent(att))
         x = self.features(beliefs, att)
         return float(np.max(np.where(allowed, self.values(att, x), -np.inf)))
 
@@ -375,7 +392,7 @@ class ACLAgent:
         else:
             for m in range(N_MOTOR):
                 targets[N_LDES + m] = -pen * self._loss(m, teacher, all7, label)
-        for i in np.flatnonzero(~att):
+        for i in np.flatnonzero(~att) if not self._spent(att) else ():
             nxt = att.copy()
             nxt[i] = True
             targets[int(i)] = self.costs[i] + self._max_allowed(nxt, beliefs)
@@ -393,7 +410,7 @@ class ACLAgent:
         else:
             n_att = np.asarray(next_obs["attended"])
             n_x = self.features(next_obs["observation"], n_att)
-            n_allowed = self._allowed(np.asarray(next_obs["action_mask"]))
+            n_allowed = self._allowed(np.asarray(next_obs["action_mask"]), n_att)
             if not n_allowed[N_LDES:].any():  # the next state is within the forced gist
                 n_allowed = np.ones(self.n_options, dtype=bool)
                 n_allowed[:N_LDES] = ~n_att.astype(bool)
