@@ -27,6 +27,7 @@ REQUIRED = object()  # the default of a field that has none
 EXAMPLES: dict[str, Any] = {
     "learner.acl.calibration_penalty": 35.0,
     "learner.acl.max_consultations": 4,
+    "learner.acl.relearn_passes": 3,
     "robot.start.heading": 0.1,
     "robot.start.arc_length": 2.0,
     "robot.start.lane": 1,

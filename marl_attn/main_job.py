@@ -107,6 +107,12 @@ def departures(scenario) -> list[str]:
             f"noise {q:g}), so that it is calibrated on the policies it is evaluated with"
             + _calibration_costs(lrn.acl)
         )
+        if lrn.acl.relearn_passes:
+            out.append(
+                f"when phase 3 ends the ACL forgets its values and learns them again from "
+                f"nothing, {lrn.acl.relearn_passes} passes over the calibration episodes' "
+                "recorded motor steps (learner.acl.relearn_passes)"
+            )
     after = scenario.phases.learn_after_episode
     if after:
         out.append(

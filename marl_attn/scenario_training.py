@@ -129,6 +129,14 @@ class ACLHyper(_Hyper):
     extra_sets: int | None = Field(
         None, ge=0, le=64, description="hindsight: random attended sets scored per decision"
     )
+    relearn_passes: int | None = Field(
+        None,
+        ge=0,
+        le=20,
+        description="hindsight: when phase 3 ends, forget the ACL's values and learn them again "
+        "from nothing, this many passes over the calibration episodes' recorded motor steps "
+        "(0: off; needs phases.phase3_calibration_episodes)",
+    )
     max_consultations: int | None = Field(
         None,
         ge=1,

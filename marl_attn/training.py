@@ -208,6 +208,9 @@ class Runner:
     def _end_phase(self) -> None:
         st = self.state
         if st["phase"] == 3:
+            relearn = getattr(self.agents["acl"], "relearn", None)
+            if relearn is not None:  # learner.acl.relearn_passes: from the calibration's steps
+                relearn()
             st["done"] = True
         else:
             st["phase"] += 1

@@ -469,6 +469,70 @@ def test_a_budget_of_consultations_ends_every_decision_at_it_and_values_the_last
     assert values[None][2] == pytest.approx(-3.5, abs=1.5), values[None]
 
 
+def _calibration_steps(agent: ACLAgent, beliefs_of, n: int) -> None:
+    """n decisions from MN on the beliefs ``beliefs_of(k)``, learned as in the env."""
+    for k in range(n):
+        beliefs = beliefs_of(k)
+        c = Consultations(gist=0)
+        c.consult(0, beliefs[0])
+        while True:
+            obs = _obs(c)
+            a = agent.act(obs)
+            if a >= 7:
+                agent.learn(obs, a, 0.0, obs, False, False,
+                            {"motor_step": True, "lde_beliefs": beliefs})  # fmt: skip
+                break
+            c.consult(a, beliefs[a])
+            agent.learn(obs, a, float(agent.costs[a]), _obs(c), False, False,
+                        {"motor_step": False})  # fmt: skip
+
+
+def test_relearning_forgets_the_values_of_older_ldes_and_learns_them_from_the_calibration(
+    tmp_path,
+):  # fmt: skip
+    """Before the calibration MN was wrong (its action 0, the product's 1): a stop at MN
+    learned about -100. In the calibration MN agrees with the product, but the calibrated
+    values forget slowly (process noise 1e-6) and after 60 motor steps a stop at MN is still
+    far below 0. With ``relearn_passes=3`` the ACL keeps the 60 steps and ``relearn()``
+    learns from nothing on them: the stop at MN is worth about 0 and the greedy ACL stops
+    there. The records survive save and load, and relearning after a load gives the same
+    values."""
+    sure0 = np.array([0.4, 0.15, 0.15, 0.15, 0.15])
+    mf1 = np.array([0.01, 0.96, 0.01, 0.01, 0.01])
+    before = np.stack([sure0, sure0, sure0, mf1] + [np.full(5, 0.2)] * 3)
+    after = np.stack([sure0] * 7)
+    assert int(np.argmax(product_of_beliefs(before))) == 1
+    mn = np.zeros(7, dtype=bool)
+    mn[0] = True
+    stops = {}
+    for passes in (0, 3):
+        agent = ACLAgent(relearn_passes=passes, explore_decisions=300, seed=0)
+        _calibration_steps(agent, lambda k: before, 600)
+        assert float(agent.values(mn, sure0)[7]) < -80.0
+        agent.calibrate()
+        _calibration_steps(agent, lambda k: after, 60)
+        assert len(agent._records) == (60 if passes else 0)
+        if passes:
+            agent.save(tmp_path / "acl.npz")
+            again = ACLAgent.load(tmp_path / "acl.npz")
+            assert len(again._records) == 60
+            assert again.relearn() == 180
+        assert agent.relearn() == 60 * passes
+        stops[passes] = float(agent.values(mn, sure0)[7])
+        agent.greedy = True
+        c = Consultations(gist=0)
+        c.consult(0, sure0)
+        stopped = agent.act(_obs(c)) >= 7
+        assert stopped == bool(passes), (passes, agent.values(mn, sure0))
+        if passes:
+            assert not agent._records  # used once
+            np.testing.assert_allclose(again.values(mn, sure0), agent.values(mn, sure0))
+    assert stops[0] < -30.0, stops
+    assert stops[3] == pytest.approx(0.0, abs=1.0), stops
+    with pytest.raises(ValueError, match="relearn_passes must be 0 \\(off\\) or more, got -1"):
+        ACLAgent(relearn_passes=-1)
+
+
 def test_a_budget_must_lie_between_one_and_seven_and_hold_the_gist():
     with pytest.raises(ValueError, match="max_consultations must be 1 to 7 LDEs a decision .*got 0"
                        ):  # fmt: skip

@@ -56,6 +56,14 @@ for its end: if it ended off the road or in a collision, a wrong stop in its las
 ``calibration_failure_horizon`` motor steps costs W x the penalty. A miss is charged the same
 everywhere otherwise, but only some misses compound into a failure (a curve taken late): in
 calibration the ACL learns from the episode's outcome which misses those were.
+
+With ``relearn_passes`` = P > 0 the calibrating ACL also keeps every motor step of the
+calibration episodes (the attended set of its first choice, all seven beliefs, the advisor's
+label), and :meth:`relearn` (the runner calls it when phase 3 ends) forgets every value and
+learns them again from nothing on those records, P passes, each decision replayed
+epsilon-greedily on the recorded beliefs (hindsight needs no drive: every LDE's belief is
+known). The calibration's values otherwise still carry, in the attended sets it rarely
+visits, what was learned on the LDEs of phase 3, which changed meanwhile.
 """
 
 from __future__ import annotations
@@ -129,6 +137,7 @@ class ACLAgent:
         calibration_failure_weight: float = 1.0,
         calibration_failure_horizon: int = CALIBRATION_FAILURE_HORIZON,
         max_consultations: int | None = None,
+        relearn_passes: int = 0,
         seed: int | None = 0,
     ):
         config = dict(locals())
@@ -147,6 +156,8 @@ class ACLAgent:
                 f"at least 1 motor step; got {calibration_failure_weight} and "
                 f"{calibration_failure_horizon}"
             )
+        if relearn_passes < 0:
+            raise ValueError(f"relearn_passes must be 0 (off) or more, got {relearn_passes}")
         if max_consultations is not None and not 1 <= max_consultations <= N_LDES:
             raise ValueError(
                 f"max_consultations must be 1 to {N_LDES} LDEs a decision (or None: no budget), "
@@ -168,6 +179,9 @@ class ACLAgent:
         self._trace: list[np.ndarray] = []  # the attended sets of this decision's choices
         self.teacher_counts = np.ones(N_MOTOR)  # hindsight: the teacher's actions so far
         self._held: list = []  # calibrating with a failure weight: this episode's lessons
+        # calibrating with relearn_passes: every motor step's (first attended set, beliefs,
+        # label or -1), for relearn()
+        self._records: list[tuple[np.ndarray, np.ndarray, int]] = []
 
     @classmethod
     def for_scenario(cls, scenario, **kw) -> ACLAgent:
@@ -305,6 +319,10 @@ class ACLAgent:
         label = None if label is None else int(label)
         sets = list(self._trace)
         self._trace.clear()
+        if self.calibrating and self.config["relearn_passes"] > 0 and sets:
+            self._records.append(
+                (sets[0].copy(), beliefs.astype(np.float32), -1 if label is None else label)
+            )
         if not (self.calibrating and self.config["calibration_failure_weight"] > 1.0):
             self._lesson(sets, beliefs, self.penalty, label)
             return
@@ -338,6 +356,47 @@ class ACLAgent:
         for att in sets:
             self._hindsight_targets(att, beliefs, teacher, all7, penalty, label)
         self.decisions += 1
+
+    def relearn(self) -> int:
+        """Forget every value and learn again, ``relearn_passes`` passes over the recorded
+        calibration motor steps (see the module docstring); epsilon falls from
+        ``epsilon_start`` to ``epsilon_end`` over the passes. Returns the decisions replayed
+        (0: off, or nothing recorded)."""
+        cfg = self.config
+        records, passes = self._records, cfg["relearn_passes"]
+        if passes <= 0 or not records:
+            return 0
+        self.contexts = {}
+        self.teacher_counts = np.ones(N_MOTOR)
+        self.decisions = 0
+        total = passes * len(records)
+        for _ in range(passes):
+            for first, beliefs, label in records:
+                t = min(1.0, self.decisions / total)
+                eps = cfg["epsilon_start"] + t * (cfg["epsilon_end"] - cfg["epsilon_start"])
+                trace = self._replay(first, beliefs, eps)
+                self._lesson(trace, beliefs, self.penalty, None if label < 0 else int(label))
+        self._records = []
+        return total
+
+    def _replay(self, first: np.ndarray, beliefs: np.ndarray, eps: float) -> list[np.ndarray]:
+        """One decision on recorded beliefs from the attended set ``first``: the attended set
+        at each choice, epsilon-greedy as :meth:`act` chooses."""
+        att = np.asarray(first, dtype=bool).copy()
+        trace = []
+        while True:
+            trace.append(att.copy())
+            allowed = np.ones(self.n_options, dtype=bool)
+            allowed[:N_LDES] = ~att & (not self._spent(att))
+            opts = np.flatnonzero(allowed)
+            if self.rng.random() < eps:
+                option = int(self.rng.choice(opts))
+            else:
+                v = self.values(att, self.features(beliefs, att))
+                option = int(np.argmax(np.where(allowed, v, -np.inf)))
+            if option >= N_LDES:
+                return trace
+            att[option] = True
 
     def _extra_sets(self, first: np.ndarray) -> list[np.ndarray]:
         """``extra_sets`` random attended sets that extend ``first`` (the set at this
@@ -440,6 +499,10 @@ class ACLAgent:
             arrays[f"c{key}_w"] = np.stack([c.w for c in ctx.q])
             arrays[f"c{key}_P"] = np.stack([c.P for c in ctx.q])
             arrays[f"c{key}_steps"] = np.array([c._steps for c in ctx.q])
+        if self._records:
+            arrays["records_first"] = np.stack([r[0] for r in self._records])
+            arrays["records_beliefs"] = np.stack([r[1] for r in self._records])
+            arrays["records_label"] = np.array([r[2] for r in self._records], dtype=np.int64)
         return save_agent_file(path, meta, arrays)
 
     @classmethod
@@ -454,6 +517,12 @@ class ACLAgent:
                 for o, c in enumerate(ctx.q):
                     steps = z[f"c{key}_steps"][o : o + 1]
                     c.set_state({"w": z[f"c{key}_w"][o], "P": z[f"c{key}_P"][o], "steps": steps})
+            if "records_first" in z.files:
+                agent._records = [
+                    (f.astype(bool), b.astype(np.float32), int(lab))
+                    for f, b, lab in zip(z["records_first"], z["records_beliefs"],
+                                         z["records_label"])  # fmt: skip
+                ]
         if meta.get("calibrating"):
             agent.calibrate()
         agent.decisions = meta["decisions"]
