@@ -521,7 +521,7 @@ class ACLAgent:
                 agent._records = [
                     (f.astype(bool), b.astype(np.float32), int(lab))
                     for f, b, lab in zip(z["records_first"], z["records_beliefs"],
-                                         z["records_label"])  # fmt: skip
+                                         z["records_label"], strict=True)  # fmt: skip
                 ]
         if meta.get("calibrating"):
             agent.calibrate()
