@@ -35,6 +35,7 @@ class EpisodeStats:
     off_road_steps: int = 0
     interventions: int = 0  # motor steps the corrector took over
     end: str = ""
+    end_situation: str = ""  # the situation at the last motor step
     histogram: list[int] = field(default_factory=lambda: [0] * HIST_BINS)
     #: situation -> LDE -> consultations (every consultation, the gist included)
     attention: dict = field(default_factory=dict)
@@ -128,6 +129,7 @@ def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
                 stats.situations[sit] = stats.situations.get(sit, 0) + 1
                 decision_situation = None
             stats.end = info.get("end", "")
+            stats.end_situation = info["situation"]
         obs, prev = nobs, infos
     if steps:
         learn_after(agents, steps)
@@ -187,6 +189,10 @@ def summarise(episodes: list[EpisodeStats]) -> dict:
         "off_road_steps_per_episode": float(np.mean([e.off_road_steps for e in episodes])),
         "interventions_per_episode": float(np.mean([e.interventions for e in episodes])),
         "histogram": hist.astype(int).tolist(),
+        # how the episodes ended, and in which situation (end -> situation -> episodes)
+        "ends": {end: sum(e.end == end for e in episodes) for end in
+                 sorted({e.end for e in episodes})},  # fmt: skip
+        "end_situations": merge_tables([{e.end: {e.end_situation: 1}} for e in episodes]),
         "attention": merge_tables([e.attention for e in episodes]),
         "first_look": merge_tables([e.first_look for e in episodes]),
         "situations": merge_tables([{"all": e.situations} for e in episodes]).get("all", {}),

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from marl_attn.episodes import HIST_BINS, merge_tables
-from marl_attn.task import LDES, SITUATIONS
+from marl_attn.task import FAILURE_ENDS, LDES, SITUATIONS
 
 PAPER = {
     "acl_consultations_per_motor_step": 2.5,
@@ -202,6 +202,19 @@ def write_report(run_dir, metrics: list[dict], evaluation: dict, meta: dict) -> 
     return summary
 
 
+def episode_ends(s: dict) -> str:
+    """How a policy's evaluation episodes ended, e.g. "3 laps, 2 off_road (obstacle_near_left
+    2)": each end with its count and, for a failure, the situations it happened in."""
+    parts = []
+    for end, n in s.get("ends", {}).items():
+        where = s.get("end_situations", {}).get(end, {})
+        text = f"{n} {end or 'none'}"
+        if end in FAILURE_ENDS and where:
+            text += " (" + ", ".join(f"{k} {v}" for k, v in sorted(where.items())) + ")"
+        parts.append(text)
+    return ", ".join(parts) or "-"
+
+
 def _markdown(summary: dict, acl: dict) -> str:
     meta = summary["run"]
     lines = [
@@ -213,8 +226,8 @@ def _markdown(summary: dict, acl: dict) -> str:
         "## Headline",
         "",
         "| policy | consultations / motor step | motor reward / step | total / step "
-        "| laps / episode | collisions / episode |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| laps / episode | collisions / episode | episode ends |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for key, name in POLICY_NAMES.items():
         s = summary.get(key)
@@ -224,7 +237,7 @@ def _markdown(summary: dict, acl: dict) -> str:
         lines.append(
             f"| {name} | {s['consultations_per_motor_step']:.2f} | "
             f"{s['motor_reward_per_step']:.3f} | {total:.3f} | {s['laps_per_episode']:.2f} | "
-            f"{s['collisions_per_episode']:.2f} |"
+            f"{s['collisions_per_episode']:.2f} | {episode_ends(s)} |"
         )
     lines += [
         "",

@@ -47,6 +47,12 @@ def test_quick_main_job_writes_report_summary_and_figures(quick_run):
     assert on_disk["advisor"]["collisions_per_episode"] == 0
     report = (out / "report.md").read_text()
     assert "Fig. 4" in report and "Departures from the paper" in report
+    from marl_attn.report import episode_ends
+
+    acl = on_disk["acl"]
+    assert sum(acl["ends"].values()) == acl["episodes"]
+    assert sum(sum(row.values()) for row in acl["end_situations"].values()) == acl["episodes"]
+    assert f"| {acl['collisions_per_episode']:.2f} | {episode_ends(acl)} |" in report
     from marl_attn.movie import frame_count
 
     assert frame_count(out / "acl_drive.gif") >= 5, "the GIF shows the ACL driving"
@@ -335,3 +341,14 @@ def test_calibration_episodes_freeze_the_ldes_and_drive_as_the_frozen_policies(t
     assert acl.calibrating and acl.decisions > 0
     qs = {c.q for ctx in acl.contexts.values() for c in ctx.q}
     assert qs == {1e-6}, f"the option values forget at calibration_q: {qs}"
+
+
+def test_the_episode_ends_say_how_many_ended_how_and_where_the_failures_were():
+    from marl_attn.report import episode_ends
+
+    s = {"ends": {"laps": 3, "off_road": 2, "collision": 1},
+         "end_situations": {"laps": {"free_road": 3}, "collision": {"obstacle_near_ahead": 1},
+                            "off_road": {"obstacle_near_left": 1, "curve_right": 1}}}  # fmt: skip
+    assert episode_ends(s) == ("3 laps, 2 off_road (curve_right 1, obstacle_near_left 1), "
+                               "1 collision (obstacle_near_ahead 1)")  # fmt: skip
+    assert episode_ends({}) == "-"
