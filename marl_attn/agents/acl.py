@@ -147,8 +147,7 @@ class ACLAgent:
             raise ValueError(
                 f"ACL mode must be 'hindsight' or 'td', motor 'product' or 'learned', state "
                 f"'fused' or 'beliefs' and stop_loss 'miss', 'gap', 'either' or 'fixable'; got "
-                f"mode={mode!r}, "
-                f"motor={motor!r}, state={state!r}, stop_loss={stop_loss!r}"
+                f"mode={mode!r}, motor={motor!r}, state={state!r}, stop_loss={stop_loss!r}"
             )
         if calibration_failure_weight < 1.0 or calibration_failure_horizon < 1:
             raise ValueError(
