@@ -118,13 +118,14 @@ def figure(found: list[dict], path, x: str = TABLE[0], y: str = TABLE[1], bar=No
         mx, my, ml = (_median(v["values"][k]) for k in (x, y, LAPS))
         if mx is not None and my is not None:
             laps = "" if ml is None else f": {ml:.2f} laps"
+            shape = "osD^v"[i // 20 % 5]  # past 20 variants the colours repeat: a new shape
             ax.scatter([mx], [my], s=120, color=col, edgecolor="k", label=f"{v['label']}{laps}",
-                       zorder=3 + len(found) - i)  # the first variant on top  # fmt: skip
+                       marker=shape, zorder=3 + len(found) - i)  # the first on top  # fmt: skip
     if bar is not None:
         bx, by = bar
         ax.axvline(bx, color="grey", ls="--", lw=1)
         ax.axhline(by, color="grey", ls="--", lw=1)
-        ax.text(bx, by, f" the bar: left of {bx:g},\n below {by:g}", ha="left", va="bottom",
+        ax.text(bx, by, f" the bar: at most {bx:g}\n and at most {by:g}", ha="left", va="bottom",
                 fontsize=8, color="grey")  # fmt: skip
     ax.set_xlabel(HEADLINE_TITLES[x] + " (greedy evaluation)")
     ax.set_ylabel(HEADLINE_TITLES[y])
