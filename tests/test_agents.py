@@ -339,6 +339,36 @@ def test_a_gap_stop_loss_charges_a_mismatch_by_how_sure_the_seven_beliefs_are(ti
         assert stops["gap"] > -10, "a hesitant teacher's mismatch costs less than 10"
 
 
+MN_SAYS_0 = np.array([0.6, 0.1, 0.1, 0.1, 0.1])
+LN_SAYS_1 = np.array([0.02, 0.9, 0.02, 0.04, 0.02])
+
+
+def _mn_or_ln_lessons(stop_loss: str, label) -> tuple[ACLAgent, float, float]:
+    """400 decisions on beliefs where MN says action 0 and the seven-belief product (LN's
+    1) wins; half of them go on from MN to LN before stopping. Returns the ACL and its stop
+    values at MN and at MN and LN."""
+    mn, ln = MN_SAYS_0, LN_SAYS_1
+    beliefs = np.stack([mn, ln] + [np.full(5, 0.2)] * 5)
+    assert int(np.argmax(product_of_beliefs(beliefs))) == 1
+    agent = ACLAgent(stop_loss=stop_loss, seed=0)
+    info = {"motor_step": True, "lde_beliefs": beliefs, "advisor_action": label}
+    for k in range(400):
+        c = Consultations(gist=0)
+        c.consult(0, mn)
+        if k % 2:  # half the decisions go on to LN before stopping
+            obs = _obs(c)
+            c.consult(1, ln)
+            agent.learn(obs, 1, -2.0, _obs(c), False, False, {"motor_step": False})
+        agent.learn(_obs(c), 8, 0.0, _obs(c), False, False, info)
+    stop_mn = float(agent.values(_MN, mn)[7])
+    stop_both = float(agent.values(_MN | _LN, product_of_beliefs(np.stack([mn, ln])))[7])
+    return agent, stop_mn, stop_both
+
+
+_MN = np.eye(7, dtype=bool)[0]
+_LN = np.eye(7, dtype=bool)[1]
+
+
 @pytest.mark.parametrize(
     "label, expected",
     [(0, 0.0), (1, -100.0), (3, -100.0), (None, -100.0)],
@@ -351,30 +381,11 @@ def test_an_either_stop_loss_does_not_charge_a_stop_that_does_what_the_advisor_s
     the one wrong), and charged when the label was the product's action, a third action, or
     missing (as ``miss``). A stop at MN and LN, where the product's action 1 wins, is right
     whatever the label."""
-    mn = np.array([0.6, 0.1, 0.1, 0.1, 0.1])
-    ln = np.array([0.02, 0.9, 0.02, 0.04, 0.02])
-    beliefs = np.stack([mn, ln] + [np.full(5, 0.2)] * 5)
-    assert int(np.argmax(product_of_beliefs(beliefs))) == 1
-    agent = ACLAgent(stop_loss="either", seed=0)
-    att = np.zeros(7, dtype=bool)
-    att[0] = True
-    both = att.copy()
-    both[1] = True
-    info = {"motor_step": True, "lde_beliefs": beliefs, "advisor_action": label}
-    for k in range(400):
-        c = Consultations(gist=0)
-        c.consult(0, mn)
-        if k % 2:  # half the decisions go on to LN before stopping
-            obs = _obs(c)
-            c.consult(1, ln)
-            agent.learn(obs, 1, -2.0, _obs(c), False, False, {"motor_step": False})
-        agent.learn(_obs(c), 8, 0.0, _obs(c), False, False, info)
-    stop_mn = float(agent.values(att, mn)[7])
-    stop_both = float(agent.values(both, product_of_beliefs(np.stack([mn, ln])))[7])
+    agent, stop_mn, stop_both = _mn_or_ln_lessons("either", label)
     assert stop_mn == pytest.approx(expected, abs=2.0), (label, stop_mn)
     assert stop_both == pytest.approx(0.0, abs=2.0), (label, stop_both)
     # consulting LN from MN costs 2 and then stops right: worth it only where MN is charged
-    assert float(agent.values(att, mn)[1]) == pytest.approx(-2.0, abs=2.0)
+    assert float(agent.values(_MN, MN_SAYS_0)[1]) == pytest.approx(-2.0, abs=2.0)
 
 
 @pytest.mark.parametrize(
@@ -390,33 +401,14 @@ def test_a_fixable_stop_loss_charges_only_the_misses_the_product_would_have_got_
     third action (3, where ``either`` charges it) the product was wrong too, and the stop is
     not charged; without a label it is charged as ``miss``. A stop at MN and LN, on the
     product's action, is right whatever the label."""
-    mn = np.array([0.6, 0.1, 0.1, 0.1, 0.1])
-    ln = np.array([0.02, 0.9, 0.02, 0.04, 0.02])
-    beliefs = np.stack([mn, ln] + [np.full(5, 0.2)] * 5)
-    assert int(np.argmax(product_of_beliefs(beliefs))) == 1
-    agent = ACLAgent(stop_loss="fixable", seed=0)
-    att = np.zeros(7, dtype=bool)
-    att[0] = True
-    both = att.copy()
-    both[1] = True
-    info = {"motor_step": True, "lde_beliefs": beliefs, "advisor_action": label}
-    for k in range(400):
-        c = Consultations(gist=0)
-        c.consult(0, mn)
-        if k % 2:
-            obs = _obs(c)
-            c.consult(1, ln)
-            agent.learn(obs, 1, -2.0, _obs(c), False, False, {"motor_step": False})
-        agent.learn(_obs(c), 8, 0.0, _obs(c), False, False, info)
-    stop_mn = float(agent.values(att, mn)[7])
-    stop_both = float(agent.values(both, product_of_beliefs(np.stack([mn, ln])))[7])
+    agent, stop_mn, stop_both = _mn_or_ln_lessons("fixable", label)
     assert stop_mn == pytest.approx(expected, abs=2.0), (label, stop_mn)
     assert stop_both == pytest.approx(0.0, abs=2.0), (label, stop_both)
     # the greedy ACL at MN consults on (at most -2, then a free stop) only where MN is charged
     agent.greedy = True
     c = Consultations(gist=0)
-    c.consult(0, mn)
-    assert (agent.act(_obs(c)) < 7) == (expected < 0), (label, agent.values(att, mn))
+    c.consult(0, MN_SAYS_0)
+    assert (agent.act(_obs(c)) < 7) == (expected < 0), (label, agent.values(_MN, MN_SAYS_0))
 
 
 def test_a_budget_of_consultations_ends_every_decision_at_it_and_values_the_last_look_so():
@@ -431,24 +423,10 @@ def test_a_budget_of_consultations_ends_every_decision_at_it_and_values_the_last
     mf = np.array([0.01, 0.96, 0.01, 0.01, 0.01])
     beliefs = np.stack([sure0, sure0, sure0, mf] + [np.full(5, 0.2)] * 3)
     assert int(np.argmax(product_of_beliefs(beliefs))) == 1
-    info = {"motor_step": True, "lde_beliefs": beliefs}
     values = {}
     for cap in (3, None):
         agent = ACLAgent(max_consultations=cap, explore_decisions=600, seed=0)
-        counts = []
-        for _ in range(1500):
-            c = Consultations(gist=0)
-            c.consult(0, beliefs[0])
-            while True:
-                obs = _obs(c)
-                a = agent.act(obs)
-                if a >= 7:
-                    agent.learn(obs, a, 0.0, obs, False, False, info)
-                    break
-                c.consult(a, beliefs[a])
-                agent.learn(obs, a, float(agent.costs[a]), _obs(c), False, False,
-                            {"motor_step": False})  # fmt: skip
-            counts.append(c.count)
+        counts = _calibration_steps(agent, lambda k: beliefs, 1500)
         mn_ln = np.zeros(7, dtype=bool)
         mn_ln[:2] = True
         values[cap] = agent.values(mn_ln, product_of_beliefs(beliefs[:2]))
@@ -469,8 +447,10 @@ def test_a_budget_of_consultations_ends_every_decision_at_it_and_values_the_last
     assert values[None][2] == pytest.approx(-3.5, abs=1.5), values[None]
 
 
-def _calibration_steps(agent: ACLAgent, beliefs_of, n: int) -> None:
-    """n decisions from MN on the beliefs ``beliefs_of(k)``, learned as in the env."""
+def _calibration_steps(agent: ACLAgent, beliefs_of, n: int) -> list[int]:
+    """n decisions from MN on the beliefs ``beliefs_of(k)``, learned as in the env; returns
+    each decision's consultations."""
+    counts = []
     for k in range(n):
         beliefs = beliefs_of(k)
         c = Consultations(gist=0)
@@ -485,6 +465,8 @@ def _calibration_steps(agent: ACLAgent, beliefs_of, n: int) -> None:
             c.consult(a, beliefs[a])
             agent.learn(obs, a, float(agent.costs[a]), _obs(c), False, False,
                         {"motor_step": False})  # fmt: skip
+        counts.append(c.count)
+    return counts
 
 
 def test_relearning_forgets_the_values_of_older_ldes_and_learns_them_from_the_calibration(

@@ -57,13 +57,9 @@ for its end: if it ended off the road or in a collision, a wrong stop in its las
 everywhere otherwise, but only some misses compound into a failure (a curve taken late): in
 calibration the ACL learns from the episode's outcome which misses those were.
 
-With ``relearn_passes`` = P > 0 the calibrating ACL also keeps every motor step of the
-calibration episodes (the attended set of its first choice, all seven beliefs, the advisor's
-label), and :meth:`relearn` (the runner calls it when phase 3 ends) forgets every value and
-learns them again from nothing on those records, P passes, each decision replayed
-epsilon-greedily on the recorded beliefs (hindsight needs no drive: every LDE's belief is
-known). The calibration's values otherwise still carry, in the attended sets it rarely
-visits, what was learned on the LDEs of phase 3, which changed meanwhile.
+With ``relearn_passes`` = P > 0 the calibrating ACL keeps every motor step of the calibration
+episodes, and :meth:`relearn` learns every value again from nothing on them
+(:mod:`marl_attn.agents.acl_relearn`).
 """
 
 from __future__ import annotations
@@ -357,45 +353,11 @@ class ACLAgent:
         self.decisions += 1
 
     def relearn(self) -> int:
-        """Forget every value and learn again, ``relearn_passes`` passes over the recorded
-        calibration motor steps (see the module docstring); epsilon falls from
-        ``epsilon_start`` to ``epsilon_end`` over the passes. Returns the decisions replayed
-        (0: off, or nothing recorded)."""
-        cfg = self.config
-        records, passes = self._records, cfg["relearn_passes"]
-        if passes <= 0 or not records:
-            return 0
-        self.contexts = {}
-        self.teacher_counts = np.ones(N_MOTOR)
-        self.decisions = 0
-        total = passes * len(records)
-        for _ in range(passes):
-            for first, beliefs, label in records:
-                t = min(1.0, self.decisions / total)
-                eps = cfg["epsilon_start"] + t * (cfg["epsilon_end"] - cfg["epsilon_start"])
-                trace = self._replay(first, beliefs, eps)
-                self._lesson(trace, beliefs, self.penalty, None if label < 0 else int(label))
-        self._records = []
-        return total
+        """Forget every value and learn again from the recorded calibration motor steps
+        (:func:`marl_attn.agents.acl_relearn.relearn`); returns the decisions replayed."""
+        from marl_attn.agents.acl_relearn import relearn
 
-    def _replay(self, first: np.ndarray, beliefs: np.ndarray, eps: float) -> list[np.ndarray]:
-        """One decision on recorded beliefs from the attended set ``first``: the attended set
-        at each choice, epsilon-greedy as :meth:`act` chooses."""
-        att = np.asarray(first, dtype=bool).copy()
-        trace = []
-        while True:
-            trace.append(att.copy())
-            allowed = np.ones(self.n_options, dtype=bool)
-            allowed[:N_LDES] = ~att & (not self._spent(att))
-            opts = np.flatnonzero(allowed)
-            if self.rng.random() < eps:
-                option = int(self.rng.choice(opts))
-            else:
-                v = self.values(att, self.features(beliefs, att))
-                option = int(np.argmax(np.where(allowed, v, -np.inf)))
-            if option >= N_LDES:
-                return trace
-            att[option] = True
+        return relearn(self)
 
     def _extra_sets(self, first: np.ndarray) -> list[np.ndarray]:
         """``extra_sets`` random attended sets that extend ``first`` (the set at this
@@ -408,10 +370,16 @@ class ACLAgent:
                 out.append(att)
         return out
 
-    def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray) -> float:
-        """max over the options allowed in attended set ``att`` of its current Q."""
+    def options_at(self, att: np.ndarray) -> np.ndarray:
+        """The options open in attended set ``att`` after the gist: every stop (or motor
+        option) and every LDE not yet consulted, unless the budget is spent."""
         allowed = np.ones(self.n_options, dtype=bool)
         allowed[:N_LDES] = ~att & (not self._spent(att))
+        return allowed
+
+    def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray) -> float:
+        """max over the options allowed in attended set ``att`` of its current Q."""
+        allowed = self.options_at(att)
         x = self.features(beliefs, att)
         return float(np.max(np.where(allowed, self.values(att, x), -np.inf)))
 
