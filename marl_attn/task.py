@@ -105,8 +105,12 @@ class Task:
         return "free_road"
 
 
-#: The episode ends (``EpisodeEnd.update``'s reason, infos' ``end``) that are failures.
-FAILURE_ENDS = ("collision", "off_road")
+#: The reasons an episode ends (``EpisodeEnd.update``'s, infos' ``end``).
+END_COLLISION, END_OFF_ROAD, END_LAPS, END_MAX_STEPS = (
+    "collision", "off_road", "laps", "max_motor_steps",
+)  # fmt: skip
+#: The episode ends that are failures.
+FAILURE_ENDS = (END_COLLISION, END_OFF_ROAD)
 
 
 class EpisodeEnd:
@@ -134,11 +138,11 @@ class EpisodeEnd:
         else:
             self.off_road_run = 0
         if truth.collision and cfg.terminate_on_collision:
-            return True, False, "collision"
+            return True, False, END_COLLISION
         if self.off_road_run > cfg.max_off_road_steps:
-            return True, False, "off_road"
+            return True, False, END_OFF_ROAD
         if cfg.laps > 0 and truth.laps >= cfg.laps:
-            return True, False, "laps"
+            return True, False, END_LAPS
         if self.motor_steps >= cfg.max_motor_steps:
-            return False, True, "max_motor_steps"
+            return False, True, END_MAX_STEPS
         return False, False, ""
