@@ -102,7 +102,8 @@ def figure(found: list[dict], path, x: str = TABLE[0], y: str = TABLE[1], bar=No
         raise ValueError(f"--out {path}: the figure is a PNG file (name it .png)")
     from matplotlib import colormaps
 
-    fig = _figure(11.0, 5.0)
+    # tall enough for the legend beside the axes: a line of 7-point text for each variant
+    fig = _figure(11.0, max(5.0, 0.8 + 0.19 * len(found)))
     ax = fig.add_subplot(1, 1, 1)
     tab20 = colormaps["tab20"]
     for i, v in enumerate(found):
