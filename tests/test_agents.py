@@ -341,6 +341,8 @@ def test_a_gap_stop_loss_charges_a_mismatch_by_how_sure_the_seven_beliefs_are(ti
 
 MN_SAYS_0 = np.array([0.6, 0.1, 0.1, 0.1, 0.1])
 LN_SAYS_1 = np.array([0.02, 0.9, 0.02, 0.04, 0.02])
+_MN = np.eye(7, dtype=bool)[0]
+_LN = np.eye(7, dtype=bool)[1]
 
 
 def _mn_or_ln_lessons(stop_loss: str, label) -> tuple[ACLAgent, float, float]:
@@ -364,9 +366,6 @@ def _mn_or_ln_lessons(stop_loss: str, label) -> tuple[ACLAgent, float, float]:
     stop_both = float(agent.values(_MN | _LN, product_of_beliefs(np.stack([mn, ln])))[7])
     return agent, stop_mn, stop_both
 
-
-_MN = np.eye(7, dtype=bool)[0]
-_LN = np.eye(7, dtype=bool)[1]
 
 
 @pytest.mark.parametrize(

@@ -68,6 +68,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_attn.agents import acl_relearn
 from marl_attn.agents.critic import KalmanCritic
 from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.mixture import Mixture
@@ -198,8 +199,13 @@ class ACLAgent:
     # -- state ---------------------------------------------------------------------------
     @property
     def epsilon(self) -> float:
+        return self.epsilon_at(self.decisions / max(1, self.config["explore_decisions"]))
+
+    def epsilon_at(self, t: float) -> float:
+        """Exploration at progress ``t`` (0 .. 1, clipped) of a linear decay from
+        ``epsilon_start`` to ``epsilon_end``."""
         cfg = self.config
-        t = min(1.0, self.decisions / max(1, cfg["explore_decisions"]))
+        t = min(1.0, t)
         return cfg["epsilon_start"] + t * (cfg["epsilon_end"] - cfg["epsilon_start"])
 
     def _prior(self) -> np.ndarray:
@@ -278,17 +284,19 @@ class ACLAgent:
         env_mask = np.asarray(observation["action_mask"])
         allowed = self._allowed(env_mask, attended)
         fused = self._fused(observation["observation"], attended)
-        opts = np.flatnonzero(allowed)
-        if len(opts) == 1:
-            return self._to_env(int(opts[0]), fused)
-        if not self.greedy and self.rng.random() < self.epsilon:
-            return self._to_env(int(self.rng.choice(opts)), fused)
-        key = self._key(attended)
-        ctx = self.contexts.get(key)
+        if np.count_nonzero(allowed) == 1:
+            return self._to_env(int(np.flatnonzero(allowed)[0]), fused)
         x = self.features(observation["observation"], attended, fused)
-        values = ctx.values(x) if ctx is not None else self._prior()
-        values = np.where(allowed, values, -np.inf)
-        return self._to_env(int(np.argmax(values)), fused)
+        eps = None if self.greedy else self.epsilon
+        return self._to_env(self.choose(attended, x, allowed, eps), fused)
+
+    def choose(self, attended, x, allowed: np.ndarray, eps: float | None) -> int:
+        """An option in attended set ``attended`` at state ``x``: with probability ``eps`` one
+        of the ``allowed`` at random, else the allowed one of highest value (``eps`` None:
+        greedy, no random draw)."""
+        if eps is not None and self.rng.random() < eps:
+            return int(self.rng.choice(np.flatnonzero(allowed)))
+        return int(np.argmax(np.where(allowed, self.values(attended, x), -np.inf)))
 
     def values(self, attended, x) -> np.ndarray:
         """Q of every option in an attended set at its state ``x`` (:meth:`features`; with
@@ -355,9 +363,7 @@ class ACLAgent:
     def relearn(self) -> int:
         """Forget every value and learn again from the recorded calibration motor steps
         (:func:`marl_attn.agents.acl_relearn.relearn`); returns the decisions replayed."""
-        from marl_attn.agents.acl_relearn import relearn
-
-        return relearn(self)
+        return acl_relearn.relearn(self)
 
     def _extra_sets(self, first: np.ndarray) -> list[np.ndarray]:
         """``extra_sets`` random attended sets that extend ``first`` (the set at this

@@ -33,9 +33,7 @@ def relearn(acl) -> int:
     total = passes * len(records)
     for _ in range(passes):
         for first, beliefs, label in records:
-            t = min(1.0, acl.decisions / total)
-            eps = cfg["epsilon_start"] + t * (cfg["epsilon_end"] - cfg["epsilon_start"])
-            trace = replay(acl, first, beliefs, eps)
+            trace = replay(acl, first, beliefs, acl.epsilon_at(acl.decisions / total))
             acl._lesson(trace, beliefs, acl.penalty, None if label < 0 else int(label))
     acl._records = []
     return total
@@ -43,18 +41,12 @@ def relearn(acl) -> int:
 
 def replay(acl, first: np.ndarray, beliefs: np.ndarray, eps: float) -> list[np.ndarray]:
     """One decision of ``acl`` on recorded beliefs from the attended set ``first``: the
-    attended set at each choice, epsilon-greedy as ``ACLAgent.act`` chooses."""
+    attended set at each choice, chosen as ``ACLAgent.act`` chooses (``ACLAgent.choose``)."""
     att = np.asarray(first, dtype=bool).copy()
     trace = []
     while True:
         trace.append(att.copy())
-        allowed = acl.options_at(att)
-        opts = np.flatnonzero(allowed)
-        if acl.rng.random() < eps:
-            option = int(acl.rng.choice(opts))
-        else:
-            v = acl.values(att, acl.features(beliefs, att))
-            option = int(np.argmax(np.where(allowed, v, -np.inf)))
+        option = acl.choose(att, acl.features(beliefs, att), acl.options_at(att), eps)
         if option >= N_LDES:
             return trace
         att[option] = True
