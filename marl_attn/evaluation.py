@@ -16,8 +16,8 @@ Policies (each over ``episodes`` episodes, no learning):
 - ``all_ldes``: all seven LDEs consulted every decision, acting on the product of their
   beliefs (the hindsight teacher of the ACL, and its ceiling with product fusion).
 
-The advisor's phase-1 perturbations (``phases.advisor_noise``), its labels
-(``phases.advisor_labels``) and the corrector are off during evaluation.
+The advisor's phase-1 perturbations (``phases.advisor_noise`` and ``advisor_excursions``),
+its labels (``phases.advisor_labels``) and the corrector are off during evaluation.
 """
 
 from __future__ import annotations
@@ -30,14 +30,16 @@ EVAL_PHASE_TAG = 9  # episode seeds of evaluation differ from every training see
 
 
 def _episodes(env, agents, seeds, phase, fusion=None) -> dict:
-    saved = env.fusion, env.advisor_noise, env.corrector, env.advisor_labels
+    saved = env.fusion, env.advisor_noise, env.excursions, env.corrector, env.advisor_labels
     if fusion is not None:
         env.fusion = fusion
-    env.advisor_noise, env.corrector, env.advisor_labels = 0.0, None, frozenset()
+    env.advisor_noise, env.excursions = 0.0, None
+    env.corrector, env.advisor_labels = None, frozenset()
     try:
         stats = [run_episode(env, agents, s, learn=False, phase=phase) for s in seeds]
     finally:
-        env.fusion, env.advisor_noise, env.corrector, env.advisor_labels = saved
+        (env.fusion, env.advisor_noise, env.excursions, env.corrector,
+         env.advisor_labels) = saved  # fmt: skip
     return summarise(stats)
 
 

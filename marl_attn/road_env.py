@@ -52,7 +52,9 @@ the current decision, zeros otherwise (paper eq. 6).
    that method, and `advisor.reset()` at every reset; `env.advisor = ...` swaps it, None
    for the scripted one). Every step is a motor step. With
    `phases.advisor_noise` = p, a random motor action runs instead with probability p
-   (`chosen_by: noise`); infos' `advisor_action` always holds the advisor's choice.
+   (`chosen_by: noise`); with `phases.advisor_excursions`, a wrong action is sometimes held
+   for several steps (`chosen_by: excursion`, `marl_attn.excursions`); infos'
+   `advisor_action` always holds the advisor's choice.
 2. No advisor: the fusion rule picks the motor action from the live agents' decisions: the
    agent of maximum expertness runs its preferred action (`fusion="max_expertness"`), or the
    product of all beliefs (`"product"`), or one agent alone (an agent id, e.g.
@@ -124,6 +126,7 @@ from pettingzoo import ParallelEnv
 
 from marl_attn import fusion as fz
 from marl_attn.env_actions import check_actions
+from marl_attn.excursions import Excursions
 from marl_attn.scenario import Scenario, load_scenario
 from marl_attn.spaces import AGENTS, action_space, full_observation, lde_observation
 from marl_attn.spaces import observation_space as _observation_space
@@ -198,6 +201,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         self._lde_beliefs = None
         self._advice = None
         self.advisor_noise = self.scenario.phases.advisor_noise
+        #: phase 1's held wrong actions (None: none; evaluation sets None)
+        self.excursions = Excursions.from_settings(self.scenario.phases.advisor_excursions)
         #: phases (2, 3) in which the advisor labels every motor step without driving
         self.advisor_labels = frozenset(self.scenario.phases.advisor_labels)
         self._noise_rng = np.random.default_rng(self._seed)
@@ -265,6 +270,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if seed is not None:
             self._noise_rng = np.random.default_rng([seed, 1])
         self._advice = None
+        if self.excursions is not None:
+            self.excursions.reset()
         for helper in (self.advisor, self.corrector):
             if hasattr(helper, "reset"):
                 helper.reset()
@@ -293,7 +300,13 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if self.phase == 1:
             motor = self._advice = fz.advise(self.advisor, w.truth, w.sensing)
             chosen_by = "advisor"
-            if self.advisor_noise > 0 and self._noise_rng.random() < self.advisor_noise:
+            held = None
+            if self.excursions is not None:
+                held = self.excursions.step(self._advice, self._noise_rng)
+            if held is not None:
+                motor = held
+                chosen_by = "excursion" if motor != self._advice else "advisor"
+            elif self.advisor_noise > 0 and self._noise_rng.random() < self.advisor_noise:
                 # A perturbation: the robot leaves the advisor's path and the advisor's
                 # labels show how to come back (the learners see infos' advisor_action).
                 motor = int(self._noise_rng.integers(fz.N_MOTOR))

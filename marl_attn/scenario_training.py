@@ -185,6 +185,27 @@ class Corrections(_Model):
     )
 
 
+class Excursions(_Model):
+    """Phase 1's excursions: a wrong action held for several steps (see marl_attn.excursions)."""
+
+    probability: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="the chance that an excursion starts at a phase-1 motor step (0: none)",
+    )
+    min_steps: int = Field(3, ge=1, description="motor steps an excursion lasts at least")
+    max_steps: int = Field(8, ge=1, description="motor steps an excursion lasts at most")
+
+    @model_validator(mode="after")
+    def _steps(self) -> Excursions:
+        if self.min_steps > self.max_steps:
+            raise ValueError(
+                f"min_steps {self.min_steps} exceeds max_steps {self.max_steps}"
+            )
+        return self
+
+
 class Phases(_Model):
     """The three-phase curriculum (paper section III) and the evaluation after it."""
 
@@ -195,6 +216,12 @@ class Phases(_Model):
         le=1.0,
         description="phase 1: probability that a random motor action runs instead of the "
         "advisor's, so that the learners see how the advisor recovers",
+    )
+    advisor_excursions: Excursions = Field(
+        default_factory=Excursions,
+        description="phase 1: a motor action other than the advisor's held for several steps, "
+        "so that the learners see the road's edge and robots close ahead and the advisor's "
+        "way back (a departure from the paper)",
     )
     advisor_labels: list[Literal[2, 3]] = Field(
         [],
