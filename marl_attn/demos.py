@@ -41,7 +41,8 @@ _META_KEYS = ("format", "version", "scenario", "scenario_hash", "seeds", "agents
 
 
 #: Scenario sections that do not move the robot in phases 2 and 3 (when an episode ends, how
-#: agents learn, the curriculum); in phase 1 ``phases.advisor_noise`` does (see ``ignore``).
+#: agents learn, the curriculum); in phase 1 ``phases.advisor_noise`` and
+#: ``advisor_excursions`` do (see ``ignore``).
 NOT_DRIVING = ("episode", "learner", "phases")
 
 
