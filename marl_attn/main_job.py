@@ -75,6 +75,14 @@ def departures(scenario) -> list[str]:
         "the LDEs learn the advisor's actions as demonstrations (u = 1) in phase 1 and at a "
         "much smaller rate from TD-weighted motor rewards afterwards"
     )
+    ex = scenario.phases.advisor_excursions
+    if ex.probability > 0:
+        out.append(
+            f"in phase 1 the advisor is also taken off its path: at a motor step, with "
+            f"probability {ex.probability:g}, a motor action other than its choice is held for "
+            f"{ex.min_steps} to {ex.max_steps} steps (phases.advisor_excursions), the learners "
+            "imitating its choices there; the paper's advisor drives unperturbed"
+        )
     out.extend(_imitation(lrn))
     frozen = [
         kind

@@ -195,6 +195,13 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     assert not any("product-aware" in d for d in plain), plain
     mixed = departures(load_scenario("paper", **{"learner.vision.ensemble_boost": 1.0}))
     assert any("(product-aware imitation, vision 1, IR 0.5, the rest" in d for d in mixed)
+    ex = departures(load_scenario("paper", **{"phases.advisor_excursions.probability": 0.05}))
+    assert ("in phase 1 the advisor is also taken off its path: at a motor step, with "
+            "probability 0.05, a motor action other than its choice is held for 3 to 8 steps "
+            "(phases.advisor_excursions), the learners imitating its choices there; the "
+            "paper's advisor drives unperturbed") in ex, ex
+    none = departures(load_scenario("paper", **{"phases.advisor_excursions.probability": 0}))
+    assert not any("excursions" in d for d in none), none
     frozen = departures(load_scenario("paper", **{
         "perception.gist": ["lde_mn", "lde_ir"], "learner.vision.learn_in_phase3": False,
     }))  # fmt: skip
