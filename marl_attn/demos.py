@@ -92,9 +92,17 @@ def record_demo(env, path, episodes: int = 1, seed: int = 0, max_steps: int | No
         "agents": rec.agents,
         "advisor": getattr(env.advisor, "name", type(env.advisor).__name__),
         "advisor_noise": env.advisor_noise,
+        # the held wrong actions (marl_attn.excursions; None when the env's are off)
+        "advisor_excursions": _excursions_meta(env.excursions),
         "ends": rec.ends,
     }
     return write_npz_atomic(path, rec.arrays(meta))
+
+
+def _excursions_meta(ex) -> dict | None:
+    if ex is None or ex.probability <= 0:
+        return None
+    return {"probability": ex.probability, "min_steps": ex.min_steps, "max_steps": ex.max_steps}
 
 
 def _neutral_actions(env) -> dict:
@@ -188,6 +196,19 @@ class Demo:
     def seeds(self) -> list[int]:
         """The seed each episode was reset with."""
         return list(self.meta["seeds"])
+
+    def excursions(self):
+        """The env's excursions while recording (:class:`marl_attn.excursions.Excursions`,
+        None if off; a demo that does not note them: its scenario's)."""
+        from marl_attn.excursions import Excursions
+
+        if "advisor_excursions" in self.meta:
+            ex = self.meta["advisor_excursions"]
+        else:
+            ex = self.meta["scenario"].get("phases", {}).get("advisor_excursions")
+        if not ex or ex.get("probability", 0.0) <= 0:
+            return None
+        return Excursions(ex["probability"], ex.get("min_steps", 3), ex.get("max_steps", 8))
 
     @property
     def advisor_noise(self) -> float:

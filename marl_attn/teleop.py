@@ -108,7 +108,8 @@ def record(scenario="paper", path="demo.npz", episodes: int = 1, seed: int = 0,
     recorded to ``path``: ``episodes`` episodes, episode k reset with seed ``seed + k``, cut
     after ``max_steps`` steps (None: the scenario ends it). ``noise``: the probability that
     a random action runs instead of the person's (0: none; the scenario's
-    ``phases.advisor_noise`` is for the scripted advisor). ``on_ready()`` is called once all
+    ``phases.advisor_noise`` and ``advisor_excursions`` are for the scripted advisor, and
+    are off here). ``on_ready()`` is called once all
     is checked, before the window opens. Returns a summary."""
     if not 0.0 <= noise <= 1.0:
         raise TeleopError(f"noise must lie in [0, 1], got {noise}")
@@ -122,7 +123,7 @@ def record(scenario="paper", path="demo.npz", episodes: int = 1, seed: int = 0,
 
     driver = _paced(advisor or KeyboardAdvisor(), speed)
     env = RoadParallelEnv(scenario, phase=1, render_mode="human" if gui else None, advisor=driver)
-    env.advisor_noise = noise
+    env.advisor_noise, env.excursions = noise, None  # a person makes their own mistakes
     if on_ready is not None:
         on_ready()
     try:

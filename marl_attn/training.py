@@ -166,17 +166,19 @@ class Runner:
 
     def _replay_demo(self, k: int) -> EpisodeStats:
         """Phase-1 episode ``k``: the demo's episode ``k`` drives, with its seed, its length
-        and the perturbation rate it was recorded with."""
+        and the perturbations it was recorded with (noise and excursions)."""
         demo, env = self.demo, self.env
         demo.seek(k)
-        saved = env.advisor_noise
+        saved = env.advisor_noise, env.excursions
         env.advisor, env.advisor_noise = demo, demo.demo.advisor_noise
+        env.excursions = demo.demo.excursions()
         steps = demo.demo.episode_steps(k)
         try:
             return run_episode(env, self._live(1), demo.seeds[k], learn=True, phase=1,
                                max_motor_steps=steps.stop - steps.start)  # fmt: skip
         finally:
-            env.advisor, env.advisor_noise = None, saved
+            env.advisor = None
+            env.advisor_noise, env.excursions = saved
 
     def _schedule_corrections(self, phase: int, episode: int, limit: int) -> None:
         """The given corrector in phases 2 and 3, asked every motor step; else the scripted

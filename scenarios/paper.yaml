@@ -31,7 +31,10 @@ camera:
   height: 39
   fov: 0.84
   tilt: 0.36
-  near_far_row: 9
+  # rows 0-1 are the far regions (0.45 to 0.7 m ahead), the rest near (to 0.41 m): a robot at
+  # the advisor's passing distance (0.45 m) shows in MN, LN, RN (measured in issue 5: at
+  # row 9 the near regions see only 0.07-0.19 m and the ACL consults MF at nearly every step)
+  near_far_row: 2
   renderer: analytic
 obstacles:
   - {arc_length: 1.6, lane: 0}
@@ -44,7 +47,7 @@ physics:
 # the paper). The paper's own variant: --set phases.advisor_labels=[]
 # --set phases.phase2_min_episodes=1 --set phases.phase2_max_episodes=4
 # --set phases.phase3_calibration_episodes=0 --set learner.vision.ensemble_boost=0
-# --set learner.ir.ensemble_boost=0
+# --set learner.ir.ensemble_boost=0 --set phases.advisor_excursions.probability=0
 learner:
   # larger partitions for the LDEs (120 components by default): with 40 phase-1 episodes the
   # seven-LDE product drives as well as the full observer. Each lesson half product-aware
@@ -54,7 +57,11 @@ learner:
   vision: {k_max: 300, ensemble_boost: 0.5}
   ir: {k_max: 300, ensemble_boost: 0.5}
 phases:
-  phase1_episodes: 40
+  phase1_episodes: 80
+  # beside single random actions (advisor_noise 0.2), a wrong action held for 3 to 8 steps
+  # starts at 3% of phase 1's steps: the learners see the road's edge and robots close ahead
+  # and the advisor's way back (the seven-LDE product's collisions fell to 0 on 4 seeds of 5)
+  advisor_excursions: {probability: 0.03, min_steps: 3, max_steps: 8}
   # no phase 2: the max-expertness fusion drives off the road within steps, and its TD
   # learning was measured to erode the seven-LDE product (2.85 -> 1.55 laps)
   phase2_min_episodes: 0

@@ -100,6 +100,9 @@ robot:
   # a different start each episode (seeded), so that evaluation episodes are different drives
   start: {arc_length: 0.0, lane: 0, jitter: {arc_length: 0.3, lateral: 0.01, heading: 0.1}}
   ir_noise: true
+camera:
+  # the recipe's near/far boundary (see paper.yaml): the near regions see to 0.41 m
+  near_far_row: 2
 obstacles:
   - {arc_length: 7.95, lane: 0}
 physics:
@@ -110,7 +113,7 @@ physics:
 # the paper). The paper's own variant: --set phases.advisor_labels=[]
 # --set phases.phase2_min_episodes=1 --set phases.phase2_max_episodes=4
 # --set phases.phase3_calibration_episodes=0 --set learner.vision.ensemble_boost=0
-# --set learner.ir.ensemble_boost=0
+# --set learner.ir.ensemble_boost=0 --set phases.advisor_excursions.probability=0
 learner:
   # larger partitions for the LDEs (120 components by default): with 40 phase-1 episodes the
   # seven-LDE product drives as well as the full observer. Each lesson half product-aware
@@ -120,7 +123,9 @@ learner:
   vision: {k_max: 300, ensemble_boost: 0.5}
   ir: {k_max: 300, ensemble_boost: 0.5}
 phases:
-  phase1_episodes: 40
+  phase1_episodes: 80
+  # beside single random actions, a wrong action held for 3 to 8 steps (see paper.yaml)
+  advisor_excursions: {probability: 0.03, min_steps: 3, max_steps: 8}
   # no phase 2: the max-expertness fusion drives off the road within steps, and its TD
   # learning was measured to erode the seven-LDE product (2.85 -> 1.55 laps)
   phase2_min_episodes: 0

@@ -31,7 +31,8 @@ from marl_attn.world.world import World
 REPO = Path(__file__).resolve().parent.parent
 NOOP = {"belief": np.full(5, 0.2, np.float32), "expertness": np.zeros(1, np.float32)}
 FAST, LEFT, RIGHT, MEDIUM, SLOW = range(5)
-QUIET = {"phases.advisor_noise": 0.0}  # the advisor's own actions, no perturbations
+# the advisor's own actions, no perturbations
+QUIET = {"phases.advisor_noise": 0.0, "phases.advisor_excursions.probability": 0.0}
 
 
 def _noop(env) -> dict:
@@ -145,7 +146,8 @@ import marl_attn
 from marl_attn.advisors import KeyboardAdvisor
 env = marl_attn.parallel_env(
     "paper", phase=1, render_mode="human", advisor=KeyboardAdvisor(),
-    overrides={"phases.advisor_noise": 0.0, "episode.laps": 0,
+    overrides={"phases.advisor_noise": 0.0, "phases.advisor_excursions.probability": 0.0,
+               "episode.laps": 0,
                "episode.max_off_road_steps": 10**6, "episode.max_motor_steps": 10**6,
                "episode.terminate_on_collision": False},
 )
@@ -193,10 +195,14 @@ def test_keyboard_advisor_follows_keys_sent_to_the_gui():
 
 
 # -- demos -----------------------------------------------------------------------------------
+# the scenario's single-step perturbations, not its excursions (which end episodes early)
+DEMO_OV = {"phases.advisor_excursions.probability": 0.0}
+
+
 @pytest.fixture(scope="module")
 def demo_file(tmp_path_factory) -> Path:
     """A scripted drive on the paper's road: two episodes of 150 steps, seeds 5 and 6."""
-    env = marl_attn.parallel_env("paper", phase=1)  # with the default perturbations
+    env = marl_attn.parallel_env("paper", phase=1, overrides=DEMO_OV)  # advisor_noise 0.2
     path = record_demo(env, tmp_path_factory.mktemp("demo") / "paper.npz", episodes=2, seed=5,
                        max_steps=150)  # fmt: skip
     env.close()
@@ -205,7 +211,7 @@ def demo_file(tmp_path_factory) -> Path:
 
 def test_record_demo_writes_observations_actions_rewards_and_the_scenario(demo_file):
     demo = load_demo(demo_file)
-    scenario = marl_attn.load_scenario("paper")
+    scenario = marl_attn.load_scenario("paper", **DEMO_OV)
     assert demo.episodes == 2 and demo.seeds == [5, 6]
     assert list(demo.step_starts) == [0, 150, 300] and list(demo.obs_starts) == [0, 151, 302]
     assert demo.meta["scenario"] == json.loads(json.dumps(scenario.model_dump(mode="json")))
@@ -215,6 +221,7 @@ def test_record_demo_writes_observations_actions_rewards_and_the_scenario(demo_f
     assert demo.actions.shape == demo.advice.shape == demo.rewards.shape == (300,)
     noisy = int(np.sum(demo.actions != demo.advice))
     assert 20 <= noisy <= 100, f"{noisy} of 300 steps perturbed (advisor_noise 0.2)"
+    assert demo.meta["advisor_noise"] == 0.2 and demo.meta["advisor_excursions"] is None
     assert np.all(demo.rewards <= 0.0)
     assert not list(demo_file.parent.glob("*.tmp")), "the temporary file was left behind"
 
@@ -222,7 +229,7 @@ def test_record_demo_writes_observations_actions_rewards_and_the_scenario(demo_f
 def test_demo_replay_reproduces_the_recorded_drive(demo_file):
     demo = load_demo(demo_file)
     advisor = DemoAdvisor(demo_file)
-    env = marl_attn.parallel_env("paper", phase=1, advisor=advisor)
+    env = marl_attn.parallel_env("paper", phase=1, advisor=advisor, overrides=DEMO_OV)
     for e in range(demo.episodes):
         obs, _ = env.reset(seed=advisor.seeds[e])
         o0 = demo.obs_starts[e]
@@ -249,8 +256,31 @@ def test_demo_replay_reproduces_the_recorded_drive(demo_file):
     env.close()
 
 
+def test_a_demo_with_excursions_replays_them(tmp_path):
+    ov = {"phases.advisor_excursions.probability": 0.2, "phases.advisor_noise": 0.0}
+    env = marl_attn.parallel_env("paper", phase=1, overrides=ov)
+    path = record_demo(env, tmp_path / "ex.npz", episodes=1, seed=3, max_steps=60)
+    env.close()
+    demo = load_demo(path)
+    assert demo.meta["advisor_excursions"] == {"probability": 0.2, "min_steps": 3,
+                                               "max_steps": 8}  # fmt: skip
+    assert demo.excursions().probability == 0.2
+    held = int(np.sum(demo.actions != demo.advice))
+    assert held >= 10, f"only {held} of {len(demo.actions)} steps off the advisor's choice"
+    env = marl_attn.parallel_env("paper", phase=1, advisor=DemoAdvisor(path), overrides=ov)
+    env.reset(seed=3)
+    xy = []
+    while env.agents and len(xy) < len(demo.actions):
+        _, _, _, _, infos = env.step(_noop(env))
+        xy.append((infos["lde_mn"]["truth"]["x"], infos["lde_mn"]["truth"]["y"]))
+    env.close()
+    assert len(xy) == len(demo.actions)
+    assert float(np.abs(np.array(xy) - demo.xy).max()) == 0.0, "the replay left the recording"
+
+
 def test_demo_replay_with_another_seed_is_caught(demo_file):
-    env = marl_attn.parallel_env("paper", phase=1, advisor=DemoAdvisor(demo_file))
+    env = marl_attn.parallel_env("paper", phase=1, advisor=DemoAdvisor(demo_file),
+                                 overrides=DEMO_OV)  # fmt: skip
     env.reset(seed=99)  # other IR noise and other perturbations than seed 5's
     with pytest.raises(DemoError, match="left the recorded drive.*recorded seed 5"):
         for _ in range(150):
@@ -265,7 +295,7 @@ def test_demo_on_another_scenario_is_an_error_naming_both(demo_file):
     msg = str(err.value)
     assert "'paper'" in msg and "'winding'" in msg and "track.control_points" in msg, msg
     env = marl_attn.parallel_env("paper", phase=1, advisor=DemoAdvisor(demo_file),
-                                 overrides={"reward.collision": -20.0})  # fmt: skip
+                                 overrides={**DEMO_OV, "reward.collision": -20.0})  # fmt: skip
     with pytest.raises(DemoError, match="differ in reward.collision$"):
         env.reset(seed=5)
 

@@ -130,6 +130,9 @@ def _phase2(tmp_path, corrections: bool, quick: bool, episodes: int) -> dict:
         # leaves the road before any robot)
         "learner.vision.k_max": 120, "learner.ir.k_max": 120,
         "learner.vision.ensemble_boost": 1.0, "learner.ir.ensemble_boost": 1.0,
+        # and the camera and phase 1 they were measured with (the recipe's near/far row is 2,
+        # with excursions in phase 1)
+        "camera.near_far_row": 9, "phases.advisor_excursions.probability": 0.0,
     })  # fmt: skip
     run = tmp_path / f"corrections-{corrections}"
     Runner(sc, run, seed=0, quick=quick).run(pause_at=3)

@@ -17,8 +17,8 @@ from marl_attn.training import Runner, episode_seed, read_metrics
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _record(path, scenario="paper", episodes=1, seed=None, max_steps=200):
-    env = marl_attn.parallel_env(scenario, phase=1)
+def _record(path, scenario="paper", episodes=1, seed=None, max_steps=200, overrides=None):
+    env = marl_attn.parallel_env(scenario, phase=1, overrides=overrides)
     seed = episode_seed(0, 1, 0) if seed is None else seed
     out = record_demo(env, path, episodes=episodes, seed=seed, max_steps=max_steps)
     env.close()
@@ -43,7 +43,10 @@ def test_a_demo_of_the_scripted_drive_trains_the_same_run_as_the_scripted_adviso
 
 
 def test_phase1_replays_every_demo_episode_with_its_seed_and_length(tmp_path):
-    demo = _record(tmp_path / "two.npz", episodes=2, seed=11, max_steps=60)
+    # single-step noise only (an excursion can end an episode before its 60 steps); the
+    # run's scenario has excursions, the replay has the demo's (none)
+    quiet = {"phases.advisor_excursions.probability": 0.0}
+    demo = _record(tmp_path / "two.npz", episodes=2, seed=11, max_steps=60, overrides=quiet)
     sc = marl_attn.load_scenario("paper", **{"phases.phase1_episodes": 5})
     runner = Runner(sc, tmp_path / "run", seed=0, quick=False, demo=demo)
     assert runner.schedule.phase1 == 2, "the demo's episodes replace the phase-1 schedule"
@@ -52,7 +55,7 @@ def test_phase1_replays_every_demo_episode_with_its_seed_and_length(tmp_path):
     assert [(m["phase"], m["episode"], m["motor_steps"], m["end"]) for m in p1] == [
         (1, 0, 60, "cut"), (1, 1, 60, "cut"),
     ]  # fmt: skip
-    other = _record(tmp_path / "other.npz", episodes=2, seed=12, max_steps=60)
+    other = _record(tmp_path / "other.npz", episodes=2, seed=12, max_steps=60, overrides=quiet)
     # a run stopped in phase 1 resumes only with the demo it replays
     stopped = Runner(sc, tmp_path / "stopped", seed=0, demo=demo)
     stopped.run(episodes=1)

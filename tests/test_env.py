@@ -221,7 +221,8 @@ def test_same_seed_same_episode_other_seed_differs(phase):
 
 # -- 3. phase semantics ----------------------------------------------------------------------
 def test_phase1_scripted_advisor_drives():
-    env = marl_attn.parallel_env("paper", phase=1, phases__advisor_noise=0.0)
+    env = marl_attn.parallel_env("paper", phase=1, phases__advisor_noise=0.0,
+                                 phases__advisor_excursions__probability=0.0)
     env.reset(seed=0)
     acts = actions_for(env, decision(SLOW, 100.0))  # ignored: the advisor drives
     footprint, collisions, by, moved = [], 0, set(), 0
@@ -241,7 +242,8 @@ def test_phase1_scripted_advisor_drives():
 
 
 def test_phase1_perturbations_run_random_actions_and_keep_the_advisors_label():
-    env = marl_attn.parallel_env("paper", phase=1, phases__advisor_noise=0.3)
+    env = marl_attn.parallel_env("paper", phase=1, phases__advisor_noise=0.3,
+                                 phases__advisor_excursions__probability=0.0)
     env.reset(seed=0)
     acts = actions_for(env, decision(SLOW, 1.0))
     noise = labelled = 0

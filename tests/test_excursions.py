@@ -104,7 +104,7 @@ def _drive(overrides: dict, steps: int = 240):
 
 
 def test_excursions_take_the_robot_further_from_the_advisors_path():
-    quiet = {"phases__advisor_noise": 0.0}
+    quiet = {"phases__advisor_noise": 0.0, "phases__advisor_excursions__probability": 0.0}
     by0, runs0, lat0 = _drive(quiet)
     assert set(by0) == {"advisor"} and runs0 == []
     ex = {**quiet, "phases__advisor_excursions__probability": 0.08,

@@ -25,8 +25,11 @@ TOL = 3  # [0..255] colour tolerance of a pixel well inside a patch
 
 @pytest.fixture(scope="module")
 def world():
-    """The paper's world with the robot 0.4 m behind obstacle 0 (it sees road, lines, red)."""
-    w = World(load_scenario("paper", **{**FIXED_START, "robot.start.arc_length": 1.2}))
+    """The paper's world with the robot 0.4 m behind obstacle 0 (it sees road, lines, red).
+    The near/far boundary at row 9, which these numbers were measured with (the recipe's row
+    2 runs through the red, which the colour check leaves out next to the boundary line)."""
+    w = World(load_scenario("paper", **{**FIXED_START, "robot.start.arc_length": 1.2,
+                                        "camera.near_far_row": 9}))  # fmt: skip
     yield w
     w.close()
 

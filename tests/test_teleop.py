@@ -245,6 +245,7 @@ def test_teleop_record_drives_phase_1_with_the_keys_and_writes_the_demo(tmp_path
     )
     assert demo.actions.tolist() == advice, "no perturbations (--noise 0)"
     assert demo.meta["advisor"] == "keyboard" and demo.meta["advisor_noise"] == 0.0
+    assert demo.meta["advisor_excursions"] is None, "the scenario's excursions are off"
 
 
 def test_teleop_join_takes_the_held_key_as_the_correction(paused_run, tmp_path):

@@ -167,9 +167,11 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
         "phases.advisor_labels": [], "phases.phase2_min_episodes": 1,
         "phases.phase2_max_episodes": 4, "phases.phase3_calibration_episodes": 0,
         "learner.vision.ensemble_boost": 0.0, "learner.ir.ensemble_boost": 0.0,
+        "phases.advisor_excursions.probability": 0.0,
     }))  # fmt: skip
     assert not any("phase 2" in d or "labels" in d or "calibration" in d or "product-aware" in d
-                   for d in paper), paper  # fmt: skip
+                   or "excursions" in d for d in paper), paper  # fmt: skip
+    assert any("(phases.advisor_excursions)" in d for d in ours), ours
     assert "a stop is wrong when its action differs from the product of all seven beliefs)" in (
         " ".join(ours))  # fmt: skip
     either = " ".join(departures(load_scenario("paper", **{"learner.acl.stop_loss": "either"})))
@@ -254,8 +256,11 @@ def _phase3_episode(sc, run, **kw):
 def test_learning_after_the_episode_drives_as_frozen_and_then_learns(tmp_path):
     # fully product-aware LDEs: the quick schedule's then drive the 150 steps without a failure
     # (with the recipe's half product-aware lessons this drive leaves the road at step 64)
+    # (and the camera and phase 1 of the recipe before: near/far row 9, no excursions; with
+    # the recipe's row 2 and excursions this drive leaves the road at step 77)
     sc = load_scenario("paper", **{
         "learner.vision.ensemble_boost": 1.0, "learner.ir.ensemble_boost": 1.0,
+        "camera.near_far_row": 9, "phases.advisor_excursions.probability": 0.0,
     })  # fmt: skip
     run = tmp_path / "r"
     Runner(sc, run, seed=0, quick=True).run(pause_at=3)

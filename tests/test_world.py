@@ -230,10 +230,29 @@ def test_renderers_agree_when_the_robot_touches_an_obstacle():
 # -- 4. regions -------------------------------------------------------------------------------
 @pytest.fixture(scope="module", params=["analytic", "pybullet"])
 def straight_camera(request):
-    w = World(stadium(**{"camera.renderer": request.param,
+    # the near/far split these numbers were measured with (the bundled recipe's is row 2)
+    w = World(stadium(**{"camera.renderer": request.param, "camera.near_far_row": 9,
                          "obstacles": [{"arc_length": 3.0, "lane": 1}]}))  # fmt: skip
     yield w
     w.close()
+
+
+@pytest.mark.parametrize("renderer", ["analytic", "pybullet"])
+def test_the_recipes_near_regions_see_a_robot_at_the_passing_distance(renderer):
+    """At row 2 (scenarios/paper.yaml) a robot 0.25 to 0.4 m ahead shows in MN as well as MF
+    (at row 9 only in the far regions), and one 0.55 m ahead in the far regions only."""
+    w = World(stadium(**{"camera.renderer": renderer, "camera.near_far_row": 2,
+                         "obstacles": [{"arc_length": 3.0, "lane": 1}]}))  # fmt: skip
+    w.reset()
+    seen = {}
+    for gap in (0.25, 0.4, 0.55):
+        obstacle_ahead(w, 0, gap)
+        seen[gap] = hold(w).regions[:, COL[OBSTACLE]]
+    w.close()
+    near = [REGION["MN"], REGION["LN"], REGION["RN"]]
+    assert seen[0.25][REGION["MN"]] > 0.05 and seen[0.4][REGION["MN"]] > 0.01, seen
+    assert seen[0.25][REGION["MF"]] > 0.5 and seen[0.4][REGION["MF"]] > 0.5, seen
+    assert seen[0.55][near].max() == 0 and seen[0.55][REGION["MF"]] > 0.2, seen
 
 
 def _frac(regions: np.ndarray, region: str, cls: int) -> float:
