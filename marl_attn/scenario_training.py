@@ -200,9 +200,7 @@ class Excursions(_Model):
     @model_validator(mode="after")
     def _steps(self) -> Excursions:
         if self.min_steps > self.max_steps:
-            raise ValueError(
-                f"min_steps {self.min_steps} exceeds max_steps {self.max_steps}"
-            )
+            raise ValueError(f"min_steps {self.min_steps} exceeds max_steps {self.max_steps}")
         return self
 
 

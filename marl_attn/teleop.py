@@ -109,8 +109,8 @@ def record(scenario="paper", path="demo.npz", episodes: int = 1, seed: int = 0,
     after ``max_steps`` steps (None: the scenario ends it). ``noise``: the probability that
     a random action runs instead of the person's (0: none; the scenario's
     ``phases.advisor_noise`` and ``advisor_excursions`` are for the scripted advisor, and
-    are off here). ``on_ready()`` is called once all
-    is checked, before the window opens. Returns a summary."""
+    are off here). ``on_ready()`` is called once all is checked, before the window opens.
+    Returns a summary."""
     if not 0.0 <= noise <= 1.0:
         raise TeleopError(f"noise must lie in [0, 1], got {noise}")
     if gui:

@@ -12,8 +12,6 @@ from marl_attn.excursions import Excursions
 from marl_attn.scenario import ScenarioError, load_scenario
 from marl_attn.task import LDES
 
-SLOW = 4
-
 
 class Indifferent:
     """An agent protocol policy with a flat belief (phase 1's advisor ignores it)."""
@@ -132,3 +130,24 @@ def test_evaluation_turns_excursions_off_and_back_on():
     assert bumpy.off_road_steps > 0 or bumpy.collisions > 0 or bumpy.motor_steps < 30, (
         f"excursions at every step drove {bumpy.motor_steps} steps without leaving the road")
     env.close()
+
+
+def test_an_ldes_lesson_on_an_excursion_step_is_the_advisors_choice():
+    from marl_attn.agents.lde import LDEAgent
+
+    x = np.array([0.6, 0.1, 0.0, 0.3], np.float32)
+    lde = LDEAgent.for_agent("lde_mn", 4, seed=0)
+    before = lde.act(x)["belief"].copy()
+    info = {"motor_step": True, "phase": 1, "motor_action": 0, "advisor_action": 2,
+            "chosen_by": "excursion"}  # fmt: skip
+    for _ in range(20):  # the robot ran "fast" (held), the advisor said "right"
+        lde.learn(x, lde.act(x), -0.5, x, False, False, info)
+    after = lde.act(x)["belief"]
+    assert int(np.argmax(after)) == 2, f"belief {np.round(after, 3)} (before {before})"
+    assert after[2] > before[2] + 0.2 and after[0] <= after[1] + 1e-6, (before, after)
+    # the same steps as the advisor's own "fast" would teach "fast"
+    demo = LDEAgent.for_agent("lde_mn", 4, seed=0)
+    info = {**info, "advisor_action": 0, "chosen_by": "advisor"}
+    for _ in range(20):
+        demo.learn(x, demo.act(x), -0.5, x, False, False, info)
+    assert int(np.argmax(demo.act(x)["belief"])) == 0
