@@ -201,14 +201,14 @@ class Demo:
         """The env's excursions while recording (:class:`marl_attn.excursions.Excursions`,
         None if off; a demo that does not note them: its scenario's)."""
         from marl_attn.excursions import Excursions
+        from marl_attn.scenario_training import Excursions as Settings
 
         if "advisor_excursions" in self.meta:
             ex = self.meta["advisor_excursions"]
         else:
             ex = self.meta["scenario"].get("phases", {}).get("advisor_excursions")
-        if not ex or ex.get("probability", 0.0) <= 0:
-            return None
-        return Excursions(ex["probability"], ex.get("min_steps", 3), ex.get("max_steps", 8))
+        settings = Settings(**(ex or {}))
+        return Excursions.from_settings(settings) if settings.probability > 0 else None
 
     @property
     def advisor_noise(self) -> float:

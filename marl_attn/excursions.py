@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-N_MOTOR = 5
+from marl_attn.fusion import N_MOTOR
 
 
 class Excursions:

@@ -583,3 +583,16 @@ def test_calibration_weighs_the_misses_before_a_failure_by_the_failure_weight(tm
     assert held[0] >= 1
     with pytest.raises(ValueError, match="calibration_failure_weight must be at least 1"):
         ACLAgent(calibration_failure_weight=0.5)
+
+
+def test_the_stop_losses_by_kind():
+    from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
+
+    all7 = np.array([0.1, 0.6, 0.2, 0.05, 0.05])  # the teacher: action 1
+    got = {k: [stop_loss(k, a, 1, all7, label) for a, label in ((1, None), (2, None), (2, 2),
+                                                                 (0, 2))]
+           for k in STOP_LOSSES}  # fmt: skip
+    assert got["miss"] == [0.0, 1.0, 1.0, 1.0]
+    assert np.allclose(got["gap"], [0.0, 0.4, 0.4, 0.5])
+    assert got["either"] == [0.0, 1.0, 0.0, 1.0], "the advisor's action is not charged"
+    assert got["fixable"] == [0.0, 1.0, 0.0, 0.0], "the product missed the label: no charge"

@@ -4,7 +4,7 @@ State (the paper's eq. 6, a union of subspaces, one per attended set): the atten
 discrete context, and inside it the normalised product of the consulted LDEs' beliefs (5
 numbers) is the continuous part (with ``state="beliefs"``, the consulted beliefs side by
 side instead, 5 numbers each: eq. 6 without its null rows). Each context has its own
-Gaussian soft partition (:class:`~marl_attn.agents.mixture.Mixture`) and one Kalman
+Gaussian soft partition (:class:`~marl_attn.agents.acl_context.Context`) and one Kalman
 regression of the option value over its responsibilities per option. Options: consult
 LDE i (0-6), or act: with ``motor="product"`` one ``stop`` option whose motor action is the
 argmax of the product of the consulted beliefs; with ``motor="learned"`` the five motor
@@ -19,19 +19,11 @@ Learning (``mode``):
 - ``"hindsight"`` (reference/learner.md, round 3; a departure from the paper, stated in the
   report): at the end of each decision every attended set s visited in it gets a target for
   every option, using all LDEs' beliefs of that step (``info["lde_beliefs"]``; only consulting
-  costs, every LDE gives a belief every step): stop (or motor m) -> ``-penalty`` if its
-  action differs from the all-7 product's action, else 0 (``stop_loss="gap"``: ``-penalty``
-  x (the all-7 product's probability of its own action - of the stop's action), so a
-  mismatch where the seven beliefs themselves hesitate costs little; ``stop_loss="either"``:
-  a stop is wrong only if its action differs from both the all-7 product's and the advisor's
-  label of that step, infos' ``advisor_action``, where one is given: the product is the
-  teacher the consulted beliefs can match, the label says when the product itself is wrong,
-  and a stop that does what the advisor would is not charged then; ``stop_loss="fixable"``:
-  a stop is wrong only if its action differs from the all-7 product's and the product's is
-  the advisor's label: only a miss that consulting all seven would have fixed is charged,
-  so where the product itself is a coin flip against the advisor, more consultations buy
-  little); consult i ->
-  ``cost_i + max over allowed options of Q(s + i)``. With ``extra_sets`` = k, k random
+  costs, every LDE gives a belief every step): stop (or motor m) -> ``-penalty`` x its stop
+  loss (:mod:`marl_attn.agents.stop_loss`; ``stop_loss="miss"``: 1 if its action differs from
+  the all-7 product's, else 0; ``"gap"``, ``"either"``, ``"fixable"`` weigh the mismatch by the
+  seven beliefs' hesitation or the advisor's label of that step, infos' ``advisor_action``);
+  consult i -> ``cost_i + max over allowed options of Q(s + i)``. With ``extra_sets`` = k, k random
   supersets of the decision's first attended set get the same targets too (off-policy: every
   LDE's belief is known afterwards, so any attended set can be scored).
 - ``"td"`` (the paper's: from returns): Q-learning across mental transitions (a consultation:
@@ -69,9 +61,9 @@ from pathlib import Path
 import numpy as np
 
 from marl_attn.agents import acl_relearn
-from marl_attn.agents.critic import KalmanCritic
+from marl_attn.agents.acl_context import Context
 from marl_attn.agents.files import open_agent_file, save_agent_file
-from marl_attn.agents.mixture import Mixture
+from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
 from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
 from marl_attn.task import FAILURE_ENDS
 
@@ -79,30 +71,6 @@ FORMAT = "marl_attn.acl/1"
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
 CALIBRATION_FAILURE_HORIZON = 40  # motor steps before a failure that a failure weight weighs
 PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
-STOP_LOSSES = ("miss", "gap", "either", "fixable")
-
-
-class _Context:
-    """One attended set: a soft partition of its state and a value per option."""
-
-    def __init__(self, dim: int, prior: np.ndarray, k_max: int, sigma0: float, p0: float,
-                 q: float, r: float):  # fmt: skip
-        self.mix = Mixture(dim, k_max=k_max, sigma0=sigma0)
-        self.prior = prior  # each option's value before any evidence
-        self.q = [KalmanCritic(k_max, gamma=0.0, p0=p0, q=q, r_var=r) for _ in prior]
-
-    def values(self, f: np.ndarray) -> np.ndarray:
-        if self.mix.n == 0:
-            return self.prior.copy()
-        h = self.mix.responsibilities(f)
-        return np.array([c.value(h) for c in self.q]) + self.prior
-
-    def regress(self, f: np.ndarray, targets: dict[int, float]) -> None:
-        _, d2 = self.mix.maybe_add(f)
-        h = self.mix.responsibilities(f, self.mix.log_density(f, d2))
-        self.mix.update(f, h)
-        for o, y in targets.items():
-            self.q[o].regress(h, y - self.prior[o])
 
 
 class ACLAgent:
@@ -167,7 +135,7 @@ class ACLAgent:
         self.costs = np.asarray(costs, dtype=float)
         self.mode, self.motor, self.penalty = mode, motor, penalty
         self.n_options = N_LDES + (1 if motor == "product" else N_MOTOR)
-        self.contexts: dict[int, _Context] = {}
+        self.contexts: dict[int, Context] = {}
         self.rng = np.random.default_rng(seed)
         self.decisions = 0
         self.greedy = False
@@ -214,13 +182,13 @@ class ACLAgent:
         prior[N_LDES:] = -self.config["stop_prior"] * self.config["penalty"]
         return prior
 
-    def _context(self, key: int) -> _Context:
+    def _context(self, key: int) -> Context:
         ctx = self.contexts.get(key)
         if ctx is None:
             cfg = self.config
             dim = N_MOTOR * (bin(key).count("1") if cfg["state"] == "beliefs" else 1)
             q = cfg["calibration_q"] if self.calibrating else cfg["q"]
-            ctx = _Context(
+            ctx = Context(
                 max(dim, N_MOTOR), self._prior(), cfg["k_max"], cfg["sigma0"], cfg["p0"],
                 q, cfg["r_var"],
             )  # fmt: skip
@@ -400,30 +368,18 @@ class ACLAgent:
         share = self.teacher_counts[teacher] / self.teacher_counts.sum()
         return penalty / (N_MOTOR * share)
 
-    def _loss(self, action: int, teacher: int, all7: np.ndarray, label: int | None) -> float:
-        """A stop on ``action``, against the all-7 product ``all7`` (argmax ``teacher``) and,
-        with ``stop_loss="either"`` or ``"fixable"``, the advisor's ``label`` (None: none
-        given, as ``"miss"``)."""
-        loss = self.config["stop_loss"]
-        if loss == "gap":
-            return float(all7[teacher] - all7[action])
-        if loss == "either" and action == label:
-            return 0.0
-        if loss == "fixable" and label is not None and teacher != label:
-            return 0.0
-        return float(action != teacher)
-
     def _hindsight_targets(self, att: np.ndarray, beliefs: np.ndarray, teacher: int,
                            all7: np.ndarray, penalty: float,
                            label: int | None = None) -> None:  # fmt: skip
         fused = self._fused(beliefs, att)
         targets: dict[int, float] = {}
         pen = self._penalty(teacher, penalty)
+        kind = self.config["stop_loss"]
         if self.motor == "product":
-            targets[N_LDES] = -pen * self._loss(int(np.argmax(fused)), teacher, all7, label)
+            targets[N_LDES] = -pen * stop_loss(kind, int(np.argmax(fused)), teacher, all7, label)
         else:
             for m in range(N_MOTOR):
-                targets[N_LDES + m] = -pen * self._loss(m, teacher, all7, label)
+                targets[N_LDES + m] = -pen * stop_loss(kind, m, teacher, all7, label)
         for i in np.flatnonzero(~att) if not self._spent(att) else ():
             nxt = att.copy()
             nxt[i] = True
