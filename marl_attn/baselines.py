@@ -6,6 +6,10 @@
 - :class:`RandomConsultations`: an ACL that consults a random set of LDEs whose size averages
   a given count, then acts on the product of their beliefs.
 
+Both take ``fusion``: a function of the consulted beliefs' rows to a fused belief (the ACL's
+own, :meth:`marl_attn.agents.acl.ACLAgent.product`, so that a baseline differs from the ACL
+in whom it consults only); by default their normalised product.
+
 They follow the agent protocol; ``learn`` does nothing and ``save`` writes their settings.
 """
 
@@ -45,18 +49,23 @@ class RandomDriver(_Fixed):
         return {"belief": b, "expertness": np.ones(1, dtype=np.float32)}
 
 
-def _act_on_product(observation) -> int:
+def plain_product(rows) -> np.ndarray:
+    """The normalised product of belief rows (uniform when none)."""
+    return product_of_beliefs(rows) if len(rows) else np.full(N_MOTOR, 1.0 / N_MOTOR)
+
+
+def _act_on_product(observation, fusion=plain_product) -> int:
     att = np.asarray(observation["attended"], dtype=bool)
     rows = np.asarray(observation["observation"])[att]
-    fused = product_of_beliefs(rows) if len(rows) else np.full(N_MOTOR, 1.0 / N_MOTOR)
-    return N_LDES + int(np.argmax(fused))
+    return N_LDES + int(np.argmax(fusion(rows)))
 
 
 class FixedConsultations(_Fixed):
     """Consult ``ldes`` (ids or indices) in order every decision, then act on their product."""
 
-    def __init__(self, ldes=("lde_mn", "lde_mf", "lde_ir")):
+    def __init__(self, ldes=("lde_mn", "lde_mf", "lde_ir"), fusion=plain_product):
         self.order = [LDES.index(x) if isinstance(x, str) else int(x) for x in ldes]
+        self.fusion = fusion
 
     def act(self, observation, info=None) -> int:
         mask = np.asarray(observation["action_mask"])
@@ -66,14 +75,15 @@ class FixedConsultations(_Fixed):
         for i in self.order:
             if not att[i] and mask[i]:
                 return i
-        return _act_on_product(observation)
+        return _act_on_product(observation, self.fusion)
 
 
 class RandomConsultations(_Fixed):
     """Consult random LDEs, ``mean_count`` a decision on average (gist included)."""
 
-    def __init__(self, mean_count: float, seed: int = 0):
+    def __init__(self, mean_count: float, seed: int = 0, fusion=plain_product):
         self.mean_count = float(mean_count)
+        self.fusion = fusion
         self.rng = np.random.default_rng(seed)
         self._target = None
 
@@ -89,4 +99,4 @@ class RandomConsultations(_Fixed):
         if done < self._target and len(free):
             return int(self.rng.choice(free))
         self._target = None
-        return _act_on_product(observation)
+        return _act_on_product(observation, self.fusion)

@@ -16,13 +16,18 @@ Policies (each over ``episodes`` episodes, no learning):
 - ``all_ldes``: all seven LDEs consulted every decision, acting on the product of their
   beliefs (the hindsight teacher of the ACL, and its ceiling with product fusion).
 
+The three attention baselines fuse the consulted beliefs as the bundled ACL does
+(:meth:`~marl_attn.agents.acl.ACLAgent.product`: with ``learner.acl.prior_power`` divided by
+the label prior), so that they differ from it only in whom they consult.
+
 The advisor's phase-1 perturbations (``phases.advisor_noise`` and ``advisor_excursions``),
 its labels (``phases.advisor_labels``) and the corrector are off during evaluation.
 """
 
 from __future__ import annotations
 
-from marl_attn.baselines import FixedConsultations, RandomConsultations, RandomDriver
+from marl_attn.agents.acl import ACLAgent
+from marl_attn.baselines import FixedConsultations, RandomConsultations, RandomDriver, plain_product
 from marl_attn.episodes import run_episode, summarise
 from marl_attn.task import LDES
 
@@ -50,6 +55,8 @@ def evaluate(env, agents: dict, seed: int, episodes: int, policies=None) -> dict
     seeds = [episode_seed(seed, EVAL_PHASE_TAG, k) for k in range(episodes)]
     ldes = {a: agents[a] for a in LDES}
     acl = agents["acl"]
+    # the attention baselines fuse as the ACL does (it may divide by the label prior)
+    fuse = acl.product if isinstance(acl, ACLAgent) else plain_product
     greedy = getattr(acl, "greedy", None)
     if greedy is not None:
         acl.greedy = True
@@ -76,14 +83,14 @@ def evaluate(env, agents: dict, seed: int, episodes: int, policies=None) -> dict
             rand = {**ldes, "full_observer": RandomDriver(seed)}
             out["random"] = _episodes(env, rand, seeds, 2, fusion="full_observer")
         if "fixed_attention" in wanted:
-            fixed = FixedConsultations(env.scenario.phases.fixed_consultations)
+            fixed = FixedConsultations(env.scenario.phases.fixed_consultations, fuse)
             out["fixed_attention"] = _episodes(env, {**ldes, "acl": fixed}, seeds, 3)
         if "random_attention" in wanted:
             count = out["acl"]["consultations_per_motor_step"]
-            rnd = RandomConsultations(count, seed)
+            rnd = RandomConsultations(count, seed, fuse)
             out["random_attention"] = _episodes(env, {**ldes, "acl": rnd}, seeds, 3)
         if "all_ldes" in wanted:
-            every = FixedConsultations(LDES)
+            every = FixedConsultations(LDES, fuse)
             out["all_ldes"] = _episodes(env, {**ldes, "acl": every}, seeds, 3)
         if "acl" not in wanted:
             out.pop("acl", None)

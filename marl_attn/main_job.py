@@ -71,6 +71,13 @@ def departures(scenario) -> list[str]:
             "the ACL's motor action is the argmax of the product of the consulted LDEs' "
             "beliefs (decision fusion by product), not a learned motor choice"
         )
+    if lrn.acl.prior_power:
+        out.append(
+            f"the ACL's product of the consulted beliefs (and of all seven, its hindsight "
+            f"teacher) is divided by the advisor's label frequencies to the power "
+            f"{lrn.acl.prior_power:g} (learner.acl.prior_power), and so are the attention "
+            "baselines' products"
+        )
     out.append(
         "the LDEs learn the advisor's actions as demonstrations (u = 1) in phase 1 and at a "
         "much smaller rate from TD-weighted motor rewards afterwards"

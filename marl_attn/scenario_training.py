@@ -137,6 +137,14 @@ class ACLHyper(_Hyper):
         "from nothing, this many passes over the calibration episodes' recorded motor steps "
         "(0: off; needs phases.phase3_calibration_episodes)",
     )
+    prior_power: float | None = Field(
+        None,
+        ge=0,
+        le=7,
+        description="the product of the consulted beliefs (and of all seven, the hindsight "
+        "teacher) divided by the advisor's label frequencies to this power (0: off; each "
+        "belief carries the label prior, the product counts it once per belief)",
+    )
     max_consultations: int | None = Field(
         None,
         ge=1,

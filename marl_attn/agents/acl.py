@@ -103,6 +103,7 @@ class ACLAgent:
         calibration_failure_horizon: int = CALIBRATION_FAILURE_HORIZON,
         max_consultations: int | None = None,
         relearn_passes: int = 0,
+        prior_power: float = 0.0,
         seed: int | None = 0,
     ):
         config = dict(locals())
@@ -120,6 +121,8 @@ class ACLAgent:
                 f"at least 1 motor step; got {calibration_failure_weight} and "
                 f"{calibration_failure_horizon}"
             )
+        if not 0.0 <= prior_power <= 7.0:
+            raise ValueError(f"prior_power must lie in [0, 7], got {prior_power}")
         if relearn_passes < 0:
             raise ValueError(f"relearn_passes must be 0 (off) or more, got {relearn_passes}")
         if max_consultations is not None and not 1 <= max_consultations <= N_LDES:
@@ -142,6 +145,7 @@ class ACLAgent:
         self.calibrating = False  # calibrate(): the option values forget slower
         self._trace: list[np.ndarray] = []  # the attended sets of this decision's choices
         self.teacher_counts = np.ones(N_MOTOR)  # hindsight: the teacher's actions so far
+        self.label_counts = np.ones(N_MOTOR)  # the advisor's labels seen so far (prior_power)
         self._held: list = []  # calibrating with a failure weight: this episode's lessons
         # calibrating with relearn_passes: every motor step's (first attended set, beliefs,
         # label or -1), for relearn()
@@ -199,12 +203,24 @@ class ACLAgent:
     def _key(attended) -> int:
         return int(np.dot(np.asarray(attended, dtype=np.int64), 1 << np.arange(N_LDES)))
 
-    @staticmethod
-    def _fused(beliefs: np.ndarray, attended) -> np.ndarray:
-        rows = np.asarray(beliefs)[np.asarray(attended, dtype=bool)]
+    def label_prior(self) -> np.ndarray | None:
+        """The advisor's label frequencies seen so far (one pseudo-count each), or None with
+        ``prior_power`` 0: the product of consulted beliefs is divided by this to the power
+        ``prior_power`` (:func:`marl_attn.fusion.product_of_beliefs`)."""
+        if not self.config["prior_power"]:
+            return None
+        return self.label_counts / self.label_counts.sum()
+
+    def product(self, rows) -> np.ndarray:
+        """The ACL's fusion of beliefs ``rows``: their normalised product, divided by the
+        label prior to the power ``prior_power`` (uniform when no rows)."""
         if len(rows) == 0:
             return np.full(N_MOTOR, 1.0 / N_MOTOR)
-        return product_of_beliefs(rows)
+        return product_of_beliefs(rows, prior=self.label_prior(),
+                                  power=self.config["prior_power"])  # fmt: skip
+
+    def _fused(self, beliefs: np.ndarray, attended) -> np.ndarray:
+        return self.product(np.asarray(beliefs)[np.asarray(attended, dtype=bool)])
 
     def features(self, beliefs: np.ndarray, attended, fused=None) -> np.ndarray:
         """The continuous state inside an attended set's context: the normalised product of
@@ -274,6 +290,9 @@ class ACLAgent:
 
     # -- learning ------------------------------------------------------------------------
     def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
+        label = info.get("advisor_action") if info.get("motor_step") else None
+        if label is not None:
+            self.label_counts[int(label)] += 1
         if self.mode == "hindsight":
             self._learn_hindsight(observation, int(action), info)
         else:
@@ -316,7 +335,7 @@ class ACLAgent:
                 label: int | None = None) -> None:  # fmt: skip
         """One motor step's hindsight targets for the attended sets of its decision (``label``:
         the advisor's action that step, if given)."""
-        all7 = product_of_beliefs(beliefs)
+        all7 = self.product(beliefs)
         teacher = int(np.argmax(all7))
         self.teacher_counts[teacher] += 1
         if sets and self.config["extra_sets"] > 0:
@@ -419,6 +438,7 @@ class ACLAgent:
             "rng": self.rng.bit_generator.state,
             "contexts": sorted(self.contexts),
             "teacher_counts": self.teacher_counts.tolist(),
+            "label_counts": self.label_counts.tolist(),
             "calibrating": self.calibrating,
         }
         arrays = {}
@@ -456,5 +476,6 @@ class ACLAgent:
             agent.calibrate()
         agent.decisions = meta["decisions"]
         agent.teacher_counts = np.asarray(meta.get("teacher_counts", np.ones(N_MOTOR)), float)
+        agent.label_counts = np.asarray(meta.get("label_counts", np.ones(N_MOTOR)), float)
         agent.rng.bit_generator.state = meta["rng"]
         return agent
