@@ -133,3 +133,18 @@ def test_evaluation_gives_the_attention_baselines_the_acls_fusion(monkeypatch):
     evaluation.evaluate(env, {**ldes, "acl": other}, 0, 1, policies=("fixed_attention",))
     assert made[1] is plain_product
     env.close()
+
+
+def test_count_scaling_divides_a_product_of_k_beliefs_by_the_prior_k_minus_1_sixths():
+    """With prior_scaling "count" all seven beliefs are divided by prior^power, two by
+    prior^(power / 6), one belief not at all; "fixed" divides each by prior^power."""
+    prior = np.array([0.8, 0.05, 0.05, 0.05, 0.05])
+    for k, share in ((1, 0.0), (2, 1 / 6), (7, 1.0)):
+        rows = np.tile(LEANS_FAST, (k, 1))
+        for scaling, power in (("count", 3.0 * share), ("fixed", 3.0)):
+            acl = ACLAgent(prior_power=3.0, prior_scaling=scaling, seed=0)
+            acl.label_counts = prior * 100
+            expected = product_of_beliefs(rows, prior=prior, power=power)
+            assert acl.product(rows) == pytest.approx(expected), (k, scaling)
+    with pytest.raises(ValueError, match="prior_scaling must be 'fixed' or 'count', got 'k'"):
+        ACLAgent(prior_scaling="k")

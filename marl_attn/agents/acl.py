@@ -104,6 +104,7 @@ class ACLAgent:
         max_consultations: int | None = None,
         relearn_passes: int = 0,
         prior_power: float = 0.0,
+        prior_scaling: str = "fixed",
         seed: int | None = 0,
     ):
         config = dict(locals())
@@ -123,6 +124,8 @@ class ACLAgent:
             )
         if not 0.0 <= prior_power <= 7.0:
             raise ValueError(f"prior_power must lie in [0, 7], got {prior_power}")
+        if prior_scaling not in ("fixed", "count"):
+            raise ValueError(f"prior_scaling must be 'fixed' or 'count', got {prior_scaling!r}")
         if relearn_passes < 0:
             raise ValueError(f"relearn_passes must be 0 (off) or more, got {relearn_passes}")
         if max_consultations is not None and not 1 <= max_consultations <= N_LDES:
@@ -213,11 +216,16 @@ class ACLAgent:
 
     def product(self, rows) -> np.ndarray:
         """The ACL's fusion of beliefs ``rows``: their normalised product, divided by the
-        label prior to the power ``prior_power`` (uniform when no rows)."""
+        label prior to the power ``prior_power`` (uniform when no rows); with
+        ``prior_scaling="count"`` to the power ``prior_power`` x (k - 1) / 6 for k rows (as
+        naive Bayes, which divides k posteriors by the prior k - 1 times: all seven by
+        ``prior_power``, one belief not at all)."""
         if len(rows) == 0:
             return np.full(N_MOTOR, 1.0 / N_MOTOR)
-        return product_of_beliefs(rows, prior=self.label_prior(),
-                                  power=self.config["prior_power"])  # fmt: skip
+        power = self.config["prior_power"]
+        if self.config["prior_scaling"] == "count":
+            power *= (len(rows) - 1) / (N_LDES - 1)
+        return product_of_beliefs(rows, prior=self.label_prior(), power=power)
 
     def _fused(self, beliefs: np.ndarray, attended) -> np.ndarray:
         return self.product(np.asarray(beliefs)[np.asarray(attended, dtype=bool)])
