@@ -408,6 +408,12 @@ class Scenario(_Model):
                 f"learner.acl.max_consultations {cap} is below the gist's {len(gist)} "
                 f"consultations ({', '.join(gist)}); raise it or shorten perception.gist"
             )
+        if self.learner.acl.prior_power and 3 not in self.phases.advisor_labels:
+            raise ValueError(
+                f"learner.acl.prior_power {self.learner.acl.prior_power:g} needs the advisor's "
+                "labels in phase 3 (phases.advisor_labels: [3]): the ACL counts the label "
+                "prior from them"
+            )
         return self
 
 

@@ -148,3 +148,11 @@ def test_count_scaling_divides_a_product_of_k_beliefs_by_the_prior_k_minus_1_six
             assert acl.product(rows) == pytest.approx(expected), (k, scaling)
     with pytest.raises(ValueError, match="prior_scaling must be 'fixed' or 'count', got 'k'"):
         ACLAgent(prior_scaling="k")
+
+
+def test_a_prior_power_without_the_advisors_phase_3_labels_is_an_error():
+    with pytest.raises(ScenarioError, match=r"prior_power 0.5 needs the advisor's labels in "
+                       r"phase 3 \(phases.advisor_labels: \[3\]\)"):  # fmt: skip
+        load_scenario("paper", **{"learner.acl.prior_power": 0.5, "phases.advisor_labels": []})
+    ok = load_scenario("paper", **{"learner.acl.prior_power": 0.5})
+    assert ok.learner.acl.prior_power == 0.5

@@ -49,6 +49,12 @@ for its end: if it ended off the road or in a collision, a wrong stop in its las
 everywhere otherwise, but only some misses compound into a failure (a curve taken late): in
 calibration the ACL learns from the episode's outcome which misses those were.
 
+With ``prior_power`` = c > 0 the ACL counts the advisor's labels (infos' ``advisor_action``
+on motor steps, one pseudo-count each) and divides every product it makes, of the consulted
+beliefs and of all seven (the hindsight teacher), by their frequencies to the power c
+(:meth:`product`; ``prior_scaling="count"``: c x (k - 1) / 6 for k beliefs): each LDE's
+belief carries the label prior, and a product counts it once per belief.
+
 With ``relearn_passes`` = P > 0 the calibrating ACL keeps every motor step of the calibration
 episodes, and :meth:`relearn` learns every value again from nothing on them
 (:mod:`marl_attn.agents.acl_relearn`).
