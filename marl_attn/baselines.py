@@ -49,9 +49,7 @@ class RandomDriver(_Fixed):
         return {"belief": b, "expertness": np.ones(1, dtype=np.float32)}
 
 
-def plain_product(rows) -> np.ndarray:
-    """The normalised product of belief rows (uniform when none)."""
-    return product_of_beliefs(rows) if len(rows) else np.full(N_MOTOR, 1.0 / N_MOTOR)
+plain_product = product_of_beliefs  # the default fusion: the normalised product, no prior
 
 
 def _act_on_product(observation, fusion=plain_product) -> int:

@@ -91,10 +91,14 @@ def single_agent(decisions: dict[str, tuple[np.ndarray, float]], agent: str) -> 
 def product_of_beliefs(
     beliefs, floor: float = 1e-6, prior=None, power: float = 0.0
 ) -> np.ndarray:
-    """The normalised product of beliefs (in log space, each value floored at ``floor``),
-    divided by ``prior`` (5 label frequencies) to the power ``power`` when both are given:
-    every belief carries the label prior, and a product counts it once per belief."""
-    logs = np.log(np.maximum(np.asarray(beliefs, dtype=np.float64), floor)).sum(axis=0)
+    """The normalised product of beliefs (rows of 5; in log space, each value floored at
+    ``floor``), divided by ``prior`` (5 label frequencies) to the power ``power`` when both are
+    given: every belief carries the label prior, and a product counts it once per belief.
+    No beliefs: uniform (no evidence, and no prior counted to divide)."""
+    rows = np.asarray(beliefs, dtype=np.float64).reshape(-1, N_MOTOR)
+    if len(rows) == 0:
+        return np.full(N_MOTOR, 1.0 / N_MOTOR)
+    logs = np.log(np.maximum(rows, floor)).sum(axis=0)
     if prior is not None and power:
         logs = logs - power * np.log(np.maximum(np.asarray(prior, dtype=np.float64), floor))
     logs -= logs.max()

@@ -72,17 +72,13 @@ def departures(scenario) -> list[str]:
             "beliefs (decision fusion by product), not a learned motor choice"
         )
     if lrn.acl.prior_power:
+        count = lrn.acl.prior_scaling == "count"
+        scaling = "; a product of k beliefs to that power x (k - 1) / 6, prior_scaling: count"
         out.append(
             f"the ACL's product of the consulted beliefs (and of all seven, its hindsight "
             f"teacher) is divided by the advisor's label frequencies to the power "
-            f"{lrn.acl.prior_power:g} (learner.acl.prior_power"
-            + (
-                "; a product of k beliefs to that power x (k - 1) / 6, "
-                "learner.acl.prior_scaling: count"
-                if lrn.acl.prior_scaling == "count"
-                else ""
-            )
-            + "), and so are the attention baselines' products"
+            f"{lrn.acl.prior_power:g} (learner.acl.prior_power{scaling if count else ''}), "
+            "and so are the attention baselines' products"
         )
     out.append(
         "the LDEs learn the advisor's actions as demonstrations (u = 1) in phase 1 and at a "

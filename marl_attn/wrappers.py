@@ -46,7 +46,7 @@ import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
+from marl_attn.fusion import N_LDES, product_of_beliefs
 from marl_attn.spaces import AGENTS
 
 INVALID_ACTIONS = ("remap", "raise")
@@ -73,8 +73,7 @@ def allowed_acl_action(action, observation) -> int:
         return int(np.flatnonzero(mask)[0])
     attended = np.asarray(observation["attended"], dtype=bool)
     rows = np.asarray(observation["observation"])[attended]
-    fused = product_of_beliefs(rows) if len(rows) else np.full(N_MOTOR, 1.0 / N_MOTOR)
-    return N_LDES + int(np.argmax(fused))
+    return N_LDES + int(np.argmax(product_of_beliefs(rows)))
 
 
 def _as_policy(agent: str, policy):

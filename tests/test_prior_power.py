@@ -38,6 +38,9 @@ def test_the_product_divided_by_the_prior_to_a_power():
     half = product_of_beliefs(beliefs, prior=prior, power=0.5)
     assert half[0] / half[1] == pytest.approx((0.36 / 0.8**0.5) / (0.16 / 0.2**0.5))
     assert np.array_equal(product_of_beliefs(beliefs, prior=prior), product_of_beliefs(beliefs))
+    # no beliefs: uniform, with or without a prior (no prior counted to divide)
+    for none in ([], np.zeros((0, 5))):
+        assert product_of_beliefs(none, prior=prior, power=1.0).tolist() == [0.2] * 5
 
 
 def test_the_acl_counts_the_advisors_labels_on_motor_steps_only():

@@ -226,11 +226,9 @@ class ACLAgent:
         ``prior_scaling="count"`` to the power ``prior_power`` x (k - 1) / 6 for k rows (as
         naive Bayes, which divides k posteriors by the prior k - 1 times: all seven by
         ``prior_power``, one belief not at all)."""
-        if len(rows) == 0:
-            return np.full(N_MOTOR, 1.0 / N_MOTOR)
         power = self.config["prior_power"]
         if self.config["prior_scaling"] == "count":
-            power *= (len(rows) - 1) / (N_LDES - 1)
+            power *= max(len(rows) - 1, 0) / (N_LDES - 1)
         return product_of_beliefs(rows, prior=self.label_prior(), power=power)
 
     def _fused(self, beliefs: np.ndarray, attended) -> np.ndarray:
