@@ -31,9 +31,10 @@ def _calibration_costs(acl) -> str:
         parts.append(f"a wrong stop costs {acl.calibration_penalty:g}")
     if acl.calibration_failure_weight is not None and acl.calibration_failure_weight > 1:
         h = acl.calibration_failure_horizon or CALIBRATION_FAILURE_HORIZON
+        subject = "" if parts else "a wrong stop costs "  # "costs 35, and 10 times as much"
         parts.append(
-            f"{acl.calibration_failure_weight:g} times as much in the {h} motor steps before "
-            "leaving the road or colliding"
+            f"{subject}{acl.calibration_failure_weight:g} times as much in the {h} motor steps "
+            "before leaving the road or colliding"
         )
     return "; there " + ", and ".join(parts) if parts else ""
 

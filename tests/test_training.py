@@ -163,6 +163,9 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
     }))  # fmt: skip
     assert any(d.endswith("there a wrong stop costs 35, and 10 times as much in the 40 motor "
                           "steps before leaving the road or colliding") for d in cheap), cheap
+    weighed = departures(load_scenario("paper", **{"learner.acl.calibration_failure_weight": 10}))
+    assert any(d.endswith("there a wrong stop costs 10 times as much in the 40 motor steps "
+                          "before leaving the road or colliding") for d in weighed), weighed
     paper = departures(load_scenario("paper", **{
         "phases.advisor_labels": [], "phases.phase2_min_episodes": 1,
         "phases.phase2_max_episodes": 4, "phases.phase3_calibration_episodes": 0,
