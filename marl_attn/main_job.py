@@ -31,7 +31,9 @@ def _calibration_costs(acl) -> str:
         parts.append(f"a wrong stop costs {acl.calibration_penalty:g}")
     if acl.calibration_failure_weight is not None and acl.calibration_failure_weight > 1:
         h = acl.calibration_failure_horizon or CALIBRATION_FAILURE_HORIZON
-        subject = "" if parts else "a wrong stop costs "  # "costs 35, and 10 times as much"
+        # after a calibration penalty: "costs 35, and 10 times as much"; alone: "costs 10
+        # times as much"
+        subject = "" if parts else "a wrong stop costs "
         parts.append(
             f"{subject}{acl.calibration_failure_weight:g} times as much in the {h} motor steps "
             "before leaving the road or colliding"
@@ -73,12 +75,15 @@ def departures(scenario) -> list[str]:
             "beliefs (decision fusion by product), not a learned motor choice"
         )
     if lrn.acl.prior_power:
-        count = lrn.acl.prior_scaling == "count"
-        scaling = "; a product of k beliefs to that power x (k - 1) / 6, prior_scaling: count"
+        scaling = (
+            "; a product of k beliefs to that power x (k - 1) / 6, prior_scaling: count"
+            if lrn.acl.prior_scaling == "count"
+            else ""
+        )
         out.append(
             f"the ACL's product of the consulted beliefs (and of all seven, its hindsight "
             f"teacher) is divided by the advisor's label frequencies to the power "
-            f"{lrn.acl.prior_power:g} (learner.acl.prior_power{scaling if count else ''}), "
+            f"{lrn.acl.prior_power:g} (learner.acl.prior_power{scaling}), "
             "and so are the attention baselines' products"
         )
     out.append(

@@ -228,7 +228,7 @@ class ACLAgent:
         ``prior_power``, one belief not at all)."""
         power = self.config["prior_power"]
         if self.config["prior_scaling"] == "count":
-            power *= max(len(rows) - 1, 0) / (N_LDES - 1)
+            power *= (len(rows) - 1) / (N_LDES - 1)  # no rows: uniform, the power unused
         return product_of_beliefs(rows, prior=self.label_prior(), power=power)
 
     def _fused(self, beliefs: np.ndarray, attended) -> np.ndarray:
