@@ -99,6 +99,7 @@ def departures(scenario) -> list[str]:
             "imitating its choices there; the paper's advisor drives unperturbed"
         )
     out.extend(_imitation(lrn))
+    out.extend(_per_lde(lrn))
     frozen = [
         kind
         for kind, hyper in (("vision", lrn.vision), ("IR", lrn.ir))
@@ -146,6 +147,27 @@ def departures(scenario) -> list[str]:
     if scenario.phases.phase2_fusion != "max_expertness":
         out.append(f"phase 2 fuses by {scenario.phases.phase2_fusion}, not the max rule")
     return out
+
+
+def _per_lde(lrn) -> list[str]:
+    """A line for each LDE given its own hyperparameters (``learner.per_lde``)."""
+    out = []
+    for agent, own in lrn.per_lde.items():
+        given = own.given()
+        if not given:
+            continue
+        kind = "IR" if agent == "lde_ir" else "vision"
+        fields = ", ".join(f"{k} {v:g}" if _number(v) else f"{k} {v}" for k, v in given.items())
+        out.append(
+            f"{agent} learns with its own hyperparameters ({fields}; learner.per_lde), the "
+            f"other {kind} LDEs with those of learner.{kind.lower()}; the paper's LDEs share one "
+            "learner"
+        )
+    return out
+
+
+def _number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
 
 
 def _imitation(lrn) -> list[str]:

@@ -164,8 +164,22 @@ class Learner(_Model):
 
     vision: LearnerHyper = Field(default_factory=LearnerHyper, description="the 6 vision LDEs")
     ir: LearnerHyper = Field(default_factory=LearnerHyper, description="the IR LDE")
+    per_lde: dict[
+        Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"], LearnerHyper
+    ] = Field(
+        default_factory=dict,
+        description="single LDEs' own hyperparameters by LDE id, the fields of learner.vision, "
+        "given over their kind's section (vision or ir): {lde_mn: {k_max: 600}}",
+    )
     full_observer: LearnerHyper = Field(default_factory=LearnerHyper)
     acl: ACLHyper = Field(default_factory=ACLHyper)
+
+    def lde_hyper(self, agent: str) -> dict:
+        """The hyperparameters given for LDE ``agent``: its kind's section, then its own
+        ``per_lde`` fields over them."""
+        kind = self.ir if agent == "lde_ir" else self.vision
+        own = self.per_lde.get(agent)
+        return {**kind.given(), **(own.given() if own is not None else {})}
 
 
 class Quick(_Model):

@@ -21,12 +21,6 @@ def default_agents(scenario, seed: int = 0, agents=None) -> dict:
             out[agent] = ACLAgent.for_scenario(scenario, seed=seed + i, **lrn.acl.given())
             continue
         space = observation_space(agent, scenario.perception.full_observer_ir)
-        hyper = (
-            lrn.ir
-            if agent == "lde_ir"
-            else lrn.full_observer
-            if agent == "full_observer"
-            else lrn.vision
-        )
-        out[agent] = LDEAgent.for_agent(agent, space.shape[0], seed=seed + i, **hyper.given())
+        hyper = lrn.full_observer.given() if agent == "full_observer" else lrn.lde_hyper(agent)
+        out[agent] = LDEAgent.for_agent(agent, space.shape[0], seed=seed + i, **hyper)
     return out
