@@ -15,6 +15,7 @@ from pathlib import Path
 
 from marl_attn.agents.acl import CALIBRATION_FAILURE_HORIZON, CALIBRATION_Q
 from marl_attn.agents.lde import ENSEMBLE_BOOST
+from marl_attn.scenario_training import lde_kind
 
 PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "phase 3 (ACL)"}
 
@@ -156,12 +157,12 @@ def _per_lde(lrn) -> list[str]:
         given = own.given()
         if not given:
             continue
-        kind = "IR" if agent == "lde_ir" else "vision"
+        kind = lde_kind(agent)
         fields = ", ".join(f"{k} {v:g}" if _number(v) else f"{k} {v}" for k, v in given.items())
         out.append(
             f"{agent} learns with its own hyperparameters ({fields}; learner.per_lde), the "
-            f"other {kind} LDEs with those of learner.{kind.lower()}; the paper's LDEs share one "
-            "learner"
+            f"other {'IR' if kind == 'ir' else kind} LDEs with those of learner.{kind}; the "
+            "paper's LDEs share one learner"
         )
     return out
 

@@ -24,7 +24,15 @@ from typing import TYPE_CHECKING, Annotated, Literal
 from pydantic import Field, field_validator, model_validator
 
 from marl_attn.scenario_base import ScenarioError, _Model
-from marl_attn.scenario_training import ACLHyper, Corrections, Learner, LearnerHyper, Phases, Quick
+from marl_attn.scenario_training import (
+    ACLHyper,
+    Corrections,
+    LdeName,
+    Learner,
+    LearnerHyper,
+    Phases,
+    Quick,
+)
 
 if TYPE_CHECKING:
     from importlib.resources.abc import Traversable
@@ -300,7 +308,6 @@ class Costs(_Model):
     ir: float = Field(-0.5, le=0.0, description="the eight IR sensors")
 
 
-LdeName = Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"]
 
 
 class Perception(_Model):

@@ -9,6 +9,9 @@ from pydantic import Field, model_validator
 
 from marl_attn.scenario_base import _Model
 
+#: The seven LDE ids, as scenario fields name them (the gist, per_lde, fixed consultations).
+LdeName = Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"]
+
 
 class _Hyper(_Model):
     """Hyperparameters that default to the agent's own when left out (null)."""
@@ -164,9 +167,7 @@ class Learner(_Model):
 
     vision: LearnerHyper = Field(default_factory=LearnerHyper, description="the 6 vision LDEs")
     ir: LearnerHyper = Field(default_factory=LearnerHyper, description="the IR LDE")
-    per_lde: dict[
-        Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"], LearnerHyper
-    ] = Field(
+    per_lde: dict[LdeName, LearnerHyper] = Field(
         default_factory=dict,
         description="single LDEs' own hyperparameters by LDE id, the fields of learner.vision, "
         "given over their kind's section (vision or ir): {lde_mn: {k_max: 600}}",
@@ -177,9 +178,14 @@ class Learner(_Model):
     def lde_hyper(self, agent: str) -> dict:
         """The hyperparameters given for LDE ``agent``: its kind's section, then its own
         ``per_lde`` fields over them."""
-        kind = self.ir if agent == "lde_ir" else self.vision
         own = self.per_lde.get(agent)
+        kind = getattr(self, lde_kind(agent))
         return {**kind.given(), **(own.given() if own is not None else {})}
+
+
+def lde_kind(agent: str) -> str:
+    """The learner section of LDE ``agent``'s kind: "ir" for lde_ir, else "vision"."""
+    return "ir" if agent == "lde_ir" else "vision"
 
 
 class Quick(_Model):
@@ -288,9 +294,7 @@ class Phases(_Model):
     )
     evaluation_episodes: int = Field(5, ge=1, description="greedy episodes per policy")
     checkpoint_every: int = Field(5, ge=1, description="checkpoint every this many episodes")
-    fixed_consultations: list[
-        Literal["lde_mn", "lde_ln", "lde_rn", "lde_mf", "lde_lf", "lde_rf", "lde_ir"]
-    ] = Field(
+    fixed_consultations: list[LdeName] = Field(
         ["lde_mn", "lde_mf", "lde_ir"],
         min_length=1,
         description="the fixed attention baseline's consultations every decision",
