@@ -151,13 +151,15 @@ def departures(scenario) -> list[str]:
 
 
 def _per_lde(lrn) -> list[str]:
-    """A line for each LDE given its own hyperparameters (``learner.per_lde``)."""
+    """A line for each LDE given its own hyperparameters (``learner.per_lde``), naming the
+    fields that differ from its kind's section (none: no line)."""
     out = []
     for agent, own in lrn.per_lde.items():
-        given = own.given()
+        kind = lde_kind(agent)
+        shared = getattr(lrn, kind).given()
+        given = {k: v for k, v in own.given().items() if shared.get(k, _UNSET) != v}
         if not given:
             continue
-        kind = lde_kind(agent)
         fields = ", ".join(f"{k} {v:g}" if _number(v) else f"{k} {v}" for k, v in given.items())
         out.append(
             f"{agent} learns with its own hyperparameters ({fields}; learner.per_lde), the "
@@ -165,6 +167,9 @@ def _per_lde(lrn) -> list[str]:
             "paper's LDEs share one learner"
         )
     return out
+
+
+_UNSET = object()
 
 
 def _number(v) -> bool:

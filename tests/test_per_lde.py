@@ -41,6 +41,18 @@ def test_the_report_names_each_ldes_own_hyperparameters():
     assert not [line for line in departures(load("paper")) if "per_lde" in line]
 
 
+def test_an_own_field_equal_to_the_kinds_is_no_departure():
+    same = departures(load("paper", {"learner.per_lde.lde_mn.ensemble_boost": 0.5,
+                                     "learner.per_lde.lde_mn.k_max": 600}))  # fmt: skip
+    own = [line for line in same if "learner.per_lde" in line]
+    assert own == [
+        "lde_mn learns with its own hyperparameters (k_max 600; learner.per_lde), the other "
+        "vision LDEs with those of learner.vision; the paper's LDEs share one learner"
+    ]
+    only_same = departures(load("paper", {"learner.per_lde.lde_ir.ensemble_boost": 0.5}))
+    assert not [line for line in only_same if "per_lde" in line], only_same
+
+
 @pytest.mark.parametrize(
     ("key", "value", "message"),
     [
