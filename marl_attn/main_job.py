@@ -157,19 +157,21 @@ def _per_lde(lrn) -> list[str]:
     for agent, own in lrn.per_lde.items():
         kind = lde_kind(agent)
         shared = getattr(lrn, kind).given()
-        given = {k: v for k, v in own.given().items() if shared.get(k, _UNSET) != v}
+        # given() holds no None, so an unset field of the kind's section never matches
+        given = {k: v for k, v in own.given().items() if shared.get(k) != v}
         if not given:
             continue
         fields = ", ".join(f"{k} {v:g}" if _number(v) else f"{k} {v}" for k, v in given.items())
+        others = (
+            "over those of learner.ir"  # the one IR LDE: there are no others
+            if kind == "ir"
+            else "the other vision LDEs with those of learner.vision"
+        )
         out.append(
-            f"{agent} learns with its own hyperparameters ({fields}; learner.per_lde), the "
-            f"other {'IR' if kind == 'ir' else kind} LDEs with those of learner.{kind}; the "
-            "paper's LDEs share one learner"
+            f"{agent} learns with its own hyperparameters ({fields}; learner.per_lde), "
+            f"{others}; the paper's LDEs share one learner"
         )
     return out
-
-
-_UNSET = object()
 
 
 def _number(v) -> bool:

@@ -308,8 +308,6 @@ class Costs(_Model):
     ir: float = Field(-0.5, le=0.0, description="the eight IR sensors")
 
 
-
-
 class Perception(_Model):
     """Consultations in phase 3 and what the full observer sees."""
 

@@ -51,6 +51,10 @@ def test_an_own_field_equal_to_the_kinds_is_no_departure():
     ]
     only_same = departures(load("paper", {"learner.per_lde.lde_ir.ensemble_boost": 0.5}))
     assert not [line for line in only_same if "per_lde" in line], only_same
+    ir = [line for line in departures(load("paper", {"learner.per_lde.lde_ir.sigma0": 0.2}))
+          if "learner.per_lde" in line]  # fmt: skip
+    assert ir == ["lde_ir learns with its own hyperparameters (sigma0 0.2; learner.per_lde), "
+                  "over those of learner.ir; the paper's LDEs share one learner"]  # fmt: skip
 
 
 @pytest.mark.parametrize(
