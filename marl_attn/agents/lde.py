@@ -121,7 +121,7 @@ class LDEAgent:
         h = lr.responsibilities(observation)
         h_next = None if terminated else lr.responsibilities(next_observation)
         lr.critic.td(h, reward, h_next)
-        lr.rsum[: len(h)] += h * reward
+        lr.add_rewards(h, reward)
 
     def save(self, path):
         return self.learner.save(path)

@@ -28,6 +28,13 @@ The prior P(a) is ``prior="tempered"`` (default: proportional to (N_a + 1) ** pr
 the action evidence; a square root keeps a frequent action from taking every belief),
 ``"evidence"`` (prior_power 1) or ``"uniform"``. Exploration: ``act`` samples from
 belief ** (1 / tau) (``exploration="temperature"``) or is epsilon-greedy.
+
+What the beliefs and the expertness read of the learner's state (the association's column
+sums, the prior, each component's expertness factor, and the last input's belief and
+expertness: an LDE is asked again with the same input at every consultation of a decision)
+is kept until the state changes; the results are the same numbers, computed once. Change the
+state only through the methods (``update``, ``imitate``, ``add_rewards``), or call
+:meth:`changed` after writing to its arrays.
 """
 
 from __future__ import annotations
@@ -133,6 +140,14 @@ class BayesianPartitionLearner:
         self.updates = 0
         self._prune_age = p.prune_age or 2.0 * dim
         self._prune_mass = p.prune_mass or dim + 1.0
+        self.changed()
+
+    def changed(self) -> None:
+        """Forget what was kept of the state (see the module docstring)."""
+        self._colsum: np.ndarray | None = None  # sum_j W[j, i] over the used components
+        self._lprior: np.ndarray | None = None  # the unnormalised log prior
+        self._efactor: np.ndarray | None = None  # each component's expertness factor
+        self._memo: tuple | None = None  # (input bytes, belief, expertness) of the last input
 
     # -- inference -----------------------------------------------------------------------
     def _x(self, x) -> np.ndarray:
@@ -161,15 +176,23 @@ class BayesianPartitionLearner:
         # the same evidence must keep exactly the same belief (argmax ties).
         W = self.W[:n]
         e = np.exp(logd - logd.max())
-        like = np.einsum("ji,j->i", W, e) / np.einsum("ji->i", W)
+        colsum = self._colsum
+        if colsum is None:
+            colsum = self._colsum = np.einsum("ji->i", W)
+        like = np.einsum("ji,j->i", W, e) / colsum
         lb = self._log_prior_unnormalised() + np.log(like)
         return lb - _logsumexp(lb)
 
     def _log_prior_unnormalised(self) -> np.ndarray:
-        if self.p.prior == "uniform":
-            return np.zeros(self.n_actions)
-        power = 1.0 if self.p.prior == "evidence" else self.p.prior_power
-        return power * np.log(self.N + 1.0)
+        lp = self._lprior
+        if lp is None:
+            if self.p.prior == "uniform":
+                lp = np.zeros(self.n_actions)
+            else:
+                power = 1.0 if self.p.prior == "evidence" else self.p.prior_power
+                lp = power * np.log(self.N + 1.0)
+            self._lprior = lp
+        return lp
 
     def belief(self, x) -> np.ndarray:
         """P(a | x) over the actions (eq. 9), a distribution for any finite input."""
@@ -180,11 +203,18 @@ class BayesianPartitionLearner:
     def belief_expertness(self, x) -> tuple[np.ndarray, float]:
         """(belief(x), expertness(x)), sharing the densities of x."""
         x = self._x(x)
+        key = x.tobytes()
+        memo = self._memo
+        if memo is not None and memo[0] == key:
+            return memo[1].copy(), memo[2]
         if not self.mix.n:
-            return np.exp(self._log_belief(np.zeros(0))), 0.0
-        logd = self.mix.log_density(x)
-        belief = np.exp(self._log_belief(logd))
-        return belief, self._expertness(self.mix.responsibilities(x, logd))
+            belief, expertness = np.exp(self._log_belief(np.zeros(0))), 0.0
+        else:
+            logd = self.mix.log_density(x)
+            belief = np.exp(self._log_belief(logd))
+            expertness = self._expertness(self.mix.responsibilities(x, logd))
+        self._memo = (key, belief, expertness)
+        return belief.copy(), expertness
 
     def act(self, x, greedy: bool = False, mask=None) -> int:
         """An action: greedy argmax of the belief, or explored (temperature or epsilon)."""
@@ -225,10 +255,13 @@ class BayesianPartitionLearner:
         return self._expertness(h) if len(h) else 0.0
 
     def _expertness(self, h: np.ndarray) -> float:
-        n = self.mix.n
-        visits = self.mix.sp[:n]
-        rbar = np.minimum(self.rsum[:n] / np.maximum(visits, 1e-12), 0.0)
-        e = visits / (visits + self.p.expert_n0) * np.exp(rbar / self.p.expert_r_scale)
+        e = self._efactor
+        if e is None:
+            n = self.mix.n
+            visits = self.mix.sp[:n]
+            rbar = np.minimum(self.rsum[:n] / np.maximum(visits, 1e-12), 0.0)
+            e = visits / (visits + self.p.expert_n0) * np.exp(rbar / self.p.expert_r_scale)
+            self._efactor = e
         return float(h @ e)
 
     # -- learning ------------------------------------------------------------------------
@@ -251,6 +284,7 @@ class BayesianPartitionLearner:
             logd = mix.log_density(x, d2)
         h = mix.responsibilities(x, logd)
         mix.update(x, h)
+        self.changed()
         return h
 
     def _associate(self, h: np.ndarray, a: int, u: float, eta: float | None = None) -> None:
@@ -270,6 +304,7 @@ class BayesianPartitionLearner:
                 others = np.ones(self.n_actions, dtype=bool)
                 others[a] = False
                 self.W[:n, others] += spread
+        self.changed()
 
     def imitate(self, x, a: int, eta: float | None = None, u: float = 1.0, against=None) -> None:
         """A demonstrated action counts as positive evidence (u = 1 by default) at x.
@@ -293,6 +328,7 @@ class BayesianPartitionLearner:
         g = (eta * h)[None, :] * against[:, None]  # (A, n): fewer, longer rows than (n, A)
         np.minimum(np.maximum(g, 0.0, out=g), 1.0, out=g)  # np.clip(g, 0, 1)
         self.W[:n] = np.maximum(self.W[:n] * (1.0 - g.T), self.p.eps_w)
+        self.changed()
 
     def update(
         self,
@@ -318,7 +354,6 @@ class BayesianPartitionLearner:
         if not math.isfinite(r):
             raise ValueError(f"reward must be finite, got {r}")
         h = self._absorb(x, a if demonstrated else None)
-        n = len(h)
         h_next = None
         if not done:
             xn = self._x(x_next)
@@ -326,9 +361,14 @@ class BayesianPartitionLearner:
         delta, s = self.critic.td(h, r, h_next)
         u = 1.0 if demonstrated else math.tanh(delta / math.sqrt(max(s, 1e-12)))
         self._associate(h, a, u, eta)
-        self.rsum[:n] += h * r
+        self.add_rewards(h, r)
         self._after_update()
         return delta
+
+    def add_rewards(self, h: np.ndarray, r: float) -> None:
+        """Add reward r to the soft reward sums (expertness) with responsibilities h."""
+        self.rsum[: len(h)] += h * r
+        self.changed()
 
     def _after_update(self) -> None:
         self.updates += 1
@@ -343,6 +383,7 @@ class BayesianPartitionLearner:
                 self.rsum[:old_n] = self.rsum[order]
                 self.rsum[n:] = 0.0
                 self.critic.permute(order, n)
+                self.changed()
 
     def _check_action(self, a) -> None:
         if not (isinstance(a, int | np.integer) and 0 <= int(a) < self.n_actions):
@@ -382,6 +423,7 @@ class BayesianPartitionLearner:
         lr.tau, lr.epsilon, lr.eta = meta["tau"], meta["epsilon"], meta["eta"]
         lr.updates = meta["updates"]
         lr.rng.bit_generator.state = meta["rng"]
+        lr.changed()
         return lr
 
 

@@ -14,6 +14,9 @@ All per-component work is vectorised over the used slots.
 - Pruning (optional): components older than ``prune_age`` updates with a soft mass below
   ``prune_mass`` are dropped, never below ``prune_keep`` components; the caller is told which
   slots moved so that parallel arrays (association, critic) stay aligned.
+
+``log(sp)`` (the responsibilities' weights) is kept between changes of the mixture: change
+its arrays only through these methods.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ class Mixture:
         self.created = 0  # components ever created
         self.pruned = 0
         self._low_var = sigma0**2 < var_floor  # some used variance may lie below the floor
+        self._logsp: np.ndarray | None = None  # log(max(sp, 1e-12)) of the used slots, or None
 
     # -- densities -----------------------------------------------------------------------
     def mahalanobis2(self, x: np.ndarray) -> np.ndarray:
@@ -76,7 +80,10 @@ class Mixture:
         """(n,) P(M_j | x), proportional to N(x; M_j) * sp_j (log-sum-exp, never raw exp)."""
         if logd is None:
             logd = self.log_density(x)
-        lw = logd + np.log(np.maximum(self.sp[: self.n], 1e-12))
+        logsp = self._logsp
+        if logsp is None:
+            logsp = self._logsp = np.log(np.maximum(self.sp[: self.n], 1e-12))
+        lw = logd + logsp
         lw -= lw.max()
         h = np.exp(lw)
         return h / h.sum()
@@ -101,6 +108,7 @@ class Mixture:
         self.sp[j] = 1.0
         self.age[j] = 0.0
         self.n += 1
+        self._logsp = None
         self.created += 1
         return True
 
@@ -124,6 +132,7 @@ class Mixture:
         np.maximum(var, self.var_floor, out=var)
         self.var[rows] = var
         self.logdet[rows] = np.log(var).sum(axis=1)
+        self._logsp = None
 
     def prune(self, age: float, mass: float, keep: int) -> np.ndarray | None:
         """Drop old light components (never below ``keep``); returns the new order of the old
@@ -144,6 +153,7 @@ class Mixture:
             arr[:n] = arr[order]
         self.n = int((~drop).sum())
         self.pruned += int(drop.sum())
+        self._logsp = None
         return order
 
     # -- persistence ---------------------------------------------------------------------
@@ -162,5 +172,6 @@ class Mixture:
         self.sp[:] = st["sp"]
         self.age[:] = st["age"]
         self.n, self.created, self.pruned = (int(v) for v in st["counts"])
+        self._logsp = None
         self.logdet[:] = np.log(self.var).sum(axis=1)
         self._low_var = bool((self.var[: self.n] < self.var_floor).any())
