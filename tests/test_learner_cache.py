@@ -1,6 +1,7 @@
 """What a learner keeps between changes of its state (column sums, prior, expertness factors,
-the last input's belief; the mixture's log masses) never outlives a change: a learner that
-keeps it learns and answers bit for bit as one that forgets it before every read."""
+the last input's belief; the mixture's log masses and last log densities) never outlives a
+change: a learner that keeps it learns and answers bit for bit as one that forgets it before
+every read."""
 
 import numpy as np
 import pytest
@@ -11,8 +12,12 @@ from marl_attn.agents.mixture import Mixture
 
 
 class ForgetfulMixture(Mixture):
+    def log_density(self, x, d2=None):
+        self._changed()
+        return super().log_density(x, d2)
+
     def responsibilities(self, x, logd=None):
-        self._logsp = None
+        self._changed()
         return super().responsibilities(x, logd)
 
 
@@ -147,3 +152,21 @@ def test_an_lde_learning_with_the_ensemble_answers_as_one_that_keeps_nothing():
         np.testing.assert_array_equal(a["expertness"], b["expertness"])
         _same(kept.learner, forgetful.learner, f"step {t}")
     assert kept.learner.belief(x)[2] > 0.4, "the advisor's action was not learned"
+
+
+def test_a_mixture_given_another_state_forgets_what_it_kept():
+    rng = np.random.default_rng(6)
+    a, b = Mixture(3, sigma0=0.2), Mixture(3, sigma0=0.2)
+    for m in (a, b):
+        for _ in range(30):
+            x = rng.random(3)
+            _, d2 = m.maybe_add(x)
+            m.update(x, m.responsibilities(x, m.log_density(x, d2)))
+    x = rng.random(3)
+    mine = a.log_density(x).copy(), a.responsibilities(x)  # kept by a
+    a.set_state(b.state())
+    np.testing.assert_array_equal(a.log_density(x), b.log_density(x))
+    np.testing.assert_array_equal(a.responsibilities(x), b.responsibilities(x))
+    assert not np.array_equal(mine[0], b.log_density(x))
+    with pytest.raises(ValueError, match="read-only"):
+        a.log_density(x)[0] = 0.0  # what is kept cannot be changed by a caller

@@ -15,8 +15,9 @@ All per-component work is vectorised over the used slots.
   ``prune_mass`` are dropped, never below ``prune_keep`` components; the caller is told which
   slots moved so that parallel arrays (association, critic) stay aligned.
 
-``log(sp)`` (the responsibilities' weights) is kept between changes of the mixture: change
-its arrays only through these methods.
+``log(sp)`` (the responsibilities' weights) and the last input's log densities (a learner asks
+for those of the next input when it learns, and again when it acts there) are kept between
+changes of the mixture: change its arrays only through these methods.
 """
 
 from __future__ import annotations
@@ -58,7 +59,12 @@ class Mixture:
         self.created = 0  # components ever created
         self.pruned = 0
         self._low_var = sigma0**2 < var_floor  # some used variance may lie below the floor
+        self._changed()
+
+    def _changed(self) -> None:
+        """Forget what was kept (see the module docstring): after every change."""
         self._logsp: np.ndarray | None = None  # log(max(sp, 1e-12)) of the used slots, or None
+        self._memo: tuple[bytes, np.ndarray] | None = None  # (input bytes, log densities)
 
     # -- densities -----------------------------------------------------------------------
     def mahalanobis2(self, x: np.ndarray) -> np.ndarray:
@@ -70,11 +76,18 @@ class Mixture:
         return d.sum(axis=1)
 
     def log_density(self, x: np.ndarray, d2: np.ndarray | None = None) -> np.ndarray:
-        """(n,) log N(x; mu_j, diag var_j) of the used components."""
+        """(n,) log N(x; mu_j, diag var_j) of the used components (read-only when kept)."""
         n = self.n
-        if d2 is None:
-            d2 = self.mahalanobis2(x)
-        return -0.5 * (d2 + self.logdet[:n] + self.dim * LOG_2PI)
+        if d2 is not None:
+            return -0.5 * (d2 + self.logdet[:n] + self.dim * LOG_2PI)
+        key = x.tobytes()
+        memo = self._memo
+        if memo is not None and memo[0] == key:
+            return memo[1]
+        logd = -0.5 * (self.mahalanobis2(x) + self.logdet[:n] + self.dim * LOG_2PI)
+        logd.flags.writeable = False
+        self._memo = (key, logd)
+        return logd
 
     def responsibilities(self, x: np.ndarray, logd: np.ndarray | None = None) -> np.ndarray:
         """(n,) P(M_j | x), proportional to N(x; M_j) * sp_j (log-sum-exp, never raw exp)."""
@@ -108,7 +121,7 @@ class Mixture:
         self.sp[j] = 1.0
         self.age[j] = 0.0
         self.n += 1
-        self._logsp = None
+        self._changed()
         self.created += 1
         return True
 
@@ -132,7 +145,7 @@ class Mixture:
         np.maximum(var, self.var_floor, out=var)
         self.var[rows] = var
         self.logdet[rows] = np.log(var).sum(axis=1)
-        self._logsp = None
+        self._changed()
 
     def prune(self, age: float, mass: float, keep: int) -> np.ndarray | None:
         """Drop old light components (never below ``keep``); returns the new order of the old
@@ -153,7 +166,7 @@ class Mixture:
             arr[:n] = arr[order]
         self.n = int((~drop).sum())
         self.pruned += int(drop.sum())
-        self._logsp = None
+        self._changed()
         return order
 
     # -- persistence ---------------------------------------------------------------------
@@ -172,6 +185,6 @@ class Mixture:
         self.sp[:] = st["sp"]
         self.age[:] = st["age"]
         self.n, self.created, self.pruned = (int(v) for v in st["counts"])
-        self._logsp = None
+        self._changed()
         self.logdet[:] = np.log(self.var).sum(axis=1)
         self._low_var = bool((self.var[: self.n] < self.var_floor).any())
