@@ -1,7 +1,7 @@
 """What a learner keeps between changes of its state (column sums, prior, expertness factors,
-the last input's belief; the mixture's log masses and last log densities) never outlives a
-change: a learner that keeps it learns and answers bit for bit as one that forgets it before
-every read."""
+the last input's belief; the mixture's log masses, last distances and log densities) never
+outlives a change: a learner that keeps it learns and answers bit for bit as one that forgets
+it before every read."""
 
 import numpy as np
 import pytest
@@ -12,6 +12,10 @@ from marl_attn.agents.mixture import Mixture
 
 
 class ForgetfulMixture(Mixture):
+    def _kept(self, x):
+        self._changed()
+        return super()._kept(x)
+
     def log_density(self, x, d2=None):
         self._changed()
         return super().log_density(x, d2)

@@ -15,9 +15,10 @@ All per-component work is vectorised over the used slots.
   ``prune_mass`` are dropped, never below ``prune_keep`` components; the caller is told which
   slots moved so that parallel arrays (association, critic) stay aligned.
 
-``log(sp)`` (the responsibilities' weights) and the last input's log densities (a learner asks
-for those of the next input when it learns, and again when it acts there) are kept between
-changes of the mixture: change its arrays only through these methods.
+``log(sp)`` (the responsibilities' weights) and the last input's distances and log densities
+are kept between changes of the mixture (a learner acts at an input and then learns there,
+and asks for the next input's responsibilities when it learns and again when it acts there):
+change its arrays only through these methods.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ class Mixture:
     def _changed(self) -> None:
         """Forget what was kept (see the module docstring): after every change."""
         self._logsp: np.ndarray | None = None  # log(max(sp, 1e-12)) of the used slots, or None
-        self._memo: tuple[bytes, np.ndarray] | None = None  # (input bytes, log densities)
+        self._memo: tuple | None = None  # (input bytes, squared distances, log densities)
 
     # -- densities -----------------------------------------------------------------------
     def mahalanobis2(self, x: np.ndarray) -> np.ndarray:
@@ -75,19 +76,26 @@ class Mixture:
         d /= self.var[:n]
         return d.sum(axis=1)
 
-    def log_density(self, x: np.ndarray, d2: np.ndarray | None = None) -> np.ndarray:
-        """(n,) log N(x; mu_j, diag var_j) of the used components (read-only when kept)."""
-        n = self.n
-        if d2 is not None:
-            return -0.5 * (d2 + self.logdet[:n] + self.dim * LOG_2PI)
+    def _kept(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(squared distances, log densities) of x, computed once between changes (read-only)."""
         key = x.tobytes()
         memo = self._memo
-        if memo is not None and memo[0] == key:
-            return memo[1]
-        logd = -0.5 * (self.mahalanobis2(x) + self.logdet[:n] + self.dim * LOG_2PI)
-        logd.flags.writeable = False
-        self._memo = (key, logd)
-        return logd
+        if memo is None or memo[0] != key:
+            d2 = self.mahalanobis2(x)
+            logd = -0.5 * (d2 + self.logdet[: self.n] + self.dim * LOG_2PI)
+            d2.flags.writeable = logd.flags.writeable = False
+            memo = self._memo = (key, d2, logd)
+        return memo[1], memo[2]
+
+    def log_density(self, x: np.ndarray, d2: np.ndarray | None = None) -> np.ndarray:
+        """(n,) log N(x; mu_j, diag var_j) of the used components (``d2``: x's squared
+        distances, if known; read-only when kept)."""
+        if d2 is None:
+            return self._kept(x)[1]
+        memo = self._memo
+        if memo is not None and d2 is memo[1]:
+            return memo[2]
+        return -0.5 * (d2 + self.logdet[: self.n] + self.dim * LOG_2PI)
 
     def responsibilities(self, x: np.ndarray, logd: np.ndarray | None = None) -> np.ndarray:
         """(n,) P(M_j | x), proportional to N(x; M_j) * sp_j (log-sum-exp, never raw exp)."""
@@ -104,7 +112,7 @@ class Mixture:
     # -- learning ------------------------------------------------------------------------
     def maybe_add(self, x: np.ndarray) -> tuple[bool, np.ndarray]:
         """Add a component at x if x is novel and there is room; returns (added, d2)."""
-        d2 = self.mahalanobis2(x)
+        d2 = self._kept(x)[0]
         if self.n == 0 or (self.n < self.k_max and d2.min() > self.threshold):
             self.add(x)
             return True, np.append(d2, 0.0)
