@@ -174,3 +174,18 @@ def test_a_mixture_given_another_state_forgets_what_it_kept():
     assert not np.array_equal(mine[0], b.log_density(x))
     with pytest.raises(ValueError, match="read-only"):
         a.log_density(x)[0] = 0.0  # what is kept cannot be changed by a caller
+
+
+def test_the_product_the_seven_ldes_learn_from_is_the_product_of_the_beliefs_given():
+    from marl_attn.agents.lde import _product
+    from marl_attn.fusion import product_of_beliefs
+
+    rng = np.random.default_rng(7)
+    a = rng.random((7, 5)).astype(np.float32)
+    b = a.copy()
+    b[3, 1] += 0.25
+    for beliefs in (a, a.copy(), b, a, a.astype(np.float64), a[:3], a):
+        np.testing.assert_array_equal(_product(beliefs), product_of_beliefs(beliefs))
+    assert not np.array_equal(_product(a), _product(b))
+    with pytest.raises(ValueError, match="read-only"):
+        _product(a)[0] = 1.0

@@ -106,7 +106,7 @@ class LDEAgent:
         beliefs = info.get("lde_beliefs")
         if beliefs is None:
             return None
-        fused = product_of_beliefs(beliefs)
+        fused = _product(beliefs)
         b = self.ensemble_boost
         label = int(label)
         u = (1.0 - b) + b * (1.0 - fused[label])
@@ -129,3 +129,19 @@ class LDEAgent:
     def load(self, path) -> LDEAgent:
         self.learner = BayesianPartitionLearner.load(path)
         return self
+
+
+_last_product: tuple = (None, None)  # (key of the beliefs, their product): the last asked
+
+
+def _product(beliefs) -> np.ndarray:
+    """``product_of_beliefs(beliefs)``, computed once for the seven LDEs that learn from the
+    same step's beliefs (read-only)."""
+    global _last_product
+    b = np.asarray(beliefs)
+    key = (b.dtype.str, b.shape, b.tobytes())
+    if _last_product[0] != key:
+        fused = product_of_beliefs(b)
+        fused.flags.writeable = False
+        _last_product = (key, fused)
+    return _last_product[1]
