@@ -73,6 +73,8 @@ from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
 from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
 from marl_attn.task import FAILURE_ENDS
 
+_BITS = 1 << np.arange(N_LDES)  # an attended set's key: the sum of its LDEs' bits
+
 FORMAT = "marl_attn.acl/1"
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
 CALIBRATION_FAILURE_HORIZON = 40  # motor steps before a failure that a failure weight weighs
@@ -210,7 +212,7 @@ class ACLAgent:
 
     @staticmethod
     def _key(attended) -> int:
-        return int(np.dot(np.asarray(attended, dtype=np.int64), 1 << np.arange(N_LDES)))
+        return int(np.dot(np.asarray(attended, dtype=np.int64), _BITS))
 
     def label_prior(self) -> np.ndarray | None:
         """The advisor's label frequencies seen so far (one pseudo-count each), or None with

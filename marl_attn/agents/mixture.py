@@ -15,10 +15,10 @@ All per-component work is vectorised over the used slots.
   ``prune_mass`` are dropped, never below ``prune_keep`` components; the caller is told which
   slots moved so that parallel arrays (association, critic) stay aligned.
 
-``log(sp)`` (the responsibilities' weights) and the last input's distances and log densities
-are kept between changes of the mixture (a learner acts at an input and then learns there,
-and asks for the next input's responsibilities when it learns and again when it acts there):
-change its arrays only through these methods.
+``log(sp)`` (the responsibilities' weights) and the last input's distances, log densities
+and responsibilities are kept between changes of the mixture (a learner acts at an input and
+then learns there, and asks for the next input's responsibilities when it learns and again
+when it acts there): change its arrays only through these methods.
 """
 
 from __future__ import annotations
@@ -66,6 +66,7 @@ class Mixture:
         """Forget what was kept (see the module docstring): after every change."""
         self._logsp: np.ndarray | None = None  # log(max(sp, 1e-12)) of the used slots, or None
         self._memo: tuple | None = None  # (input bytes, squared distances, log densities)
+        self._memo_h: np.ndarray | None = None  # the responsibilities of the kept input
 
     # -- densities -----------------------------------------------------------------------
     def mahalanobis2(self, x: np.ndarray) -> np.ndarray:
@@ -85,6 +86,7 @@ class Mixture:
             logd = -0.5 * (d2 + self.logdet[: self.n] + self.dim * LOG_2PI)
             d2.flags.writeable = logd.flags.writeable = False
             memo = self._memo = (key, d2, logd)
+            self._memo_h = None
         return memo[1], memo[2]
 
     def log_density(self, x: np.ndarray, d2: np.ndarray | None = None) -> np.ndarray:
@@ -98,16 +100,24 @@ class Mixture:
         return -0.5 * (d2 + self.logdet[: self.n] + self.dim * LOG_2PI)
 
     def responsibilities(self, x: np.ndarray, logd: np.ndarray | None = None) -> np.ndarray:
-        """(n,) P(M_j | x), proportional to N(x; M_j) * sp_j (log-sum-exp, never raw exp)."""
+        """(n,) P(M_j | x), proportional to N(x; M_j) * sp_j (log-sum-exp, never raw exp);
+        ``logd``: x's log densities, if known. Read-only when kept."""
         if logd is None:
             logd = self.log_density(x)
+        kept = self._memo is not None and logd is self._memo[2]
+        if kept and self._memo_h is not None:
+            return self._memo_h
         logsp = self._logsp
         if logsp is None:
             logsp = self._logsp = np.log(np.maximum(self.sp[: self.n], 1e-12))
         lw = logd + logsp
         lw -= lw.max()
         h = np.exp(lw)
-        return h / h.sum()
+        h = h / h.sum()
+        if kept:
+            h.flags.writeable = False
+            self._memo_h = h
+        return h
 
     # -- learning ------------------------------------------------------------------------
     def maybe_add(self, x: np.ndarray) -> tuple[bool, np.ndarray]:
