@@ -23,7 +23,8 @@ class Context:
         if self.mix.n == 0:
             return self.prior.copy()
         h = self.mix.responsibilities(f)
-        return np.array([c.value(h) for c in self.q]) + self.prior
+        k = len(h)
+        return np.array([c.w[:k] @ h for c in self.q]) + self.prior  # each c.value(h)
 
     def regress(self, f: np.ndarray, targets: dict[int, float]) -> None:
         _, d2 = self.mix.maybe_add(f)
