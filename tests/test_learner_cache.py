@@ -189,3 +189,18 @@ def test_the_product_the_seven_ldes_learn_from_is_the_product_of_the_beliefs_giv
     assert not np.array_equal(_product(a), _product(b))
     with pytest.raises(ValueError, match="read-only"):
         _product(a)[0] = 1.0
+
+
+def test_an_acl_context_values_each_option_by_its_critic():
+    from marl_attn.agents.acl_context import Context
+
+    rng = np.random.default_rng(8)
+    prior = np.array([-1.0, -2.0, 0.5])
+    ctx = Context(5, prior, k_max=12, sigma0=0.1, p0=10.0, q=1e-4, r=0.5)
+    for _ in range(40):
+        ctx.regress(rng.random(5), {int(rng.integers(3)): -float(rng.random())})
+    f = rng.random(5)
+    h = ctx.mix.responsibilities(f)
+    want = [c.value(h) + p for c, p in zip(ctx.q, prior, strict=True)]
+    np.testing.assert_array_equal(ctx.values(f), want)
+    assert len(set(want)) == 3 and ctx.mix.n > 1
