@@ -83,7 +83,7 @@ class Mixture:
         memo = self._memo
         if memo is None or memo[0] != key:
             d2 = self.mahalanobis2(x)
-            logd = -0.5 * (d2 + self.logdet[: self.n] + self.dim * LOG_2PI)
+            logd = self._log_density_of(d2)
             d2.flags.writeable = logd.flags.writeable = False
             memo = self._memo = (key, d2, logd)
             self._memo_h = None
@@ -97,6 +97,9 @@ class Mixture:
         memo = self._memo
         if memo is not None and d2 is memo[1]:
             return memo[2]
+        return self._log_density_of(d2)
+
+    def _log_density_of(self, d2: np.ndarray) -> np.ndarray:
         return -0.5 * (d2 + self.logdet[: self.n] + self.dim * LOG_2PI)
 
     def responsibilities(self, x: np.ndarray, logd: np.ndarray | None = None) -> np.ndarray:
