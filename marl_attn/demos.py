@@ -100,9 +100,13 @@ def record_demo(env, path, episodes: int = 1, seed: int = 0, max_steps: int | No
 
 
 def _excursions_meta(ex) -> dict | None:
-    if ex is None or ex.probability <= 0:
+    if ex is None or not ex.active:
         return None
-    return {"probability": ex.probability, "min_steps": ex.min_steps, "max_steps": ex.max_steps}
+    out = {"probability": ex.probability, "min_steps": ex.min_steps, "max_steps": ex.max_steps}
+    if ex.near_robot_probability is not None:
+        out["near_robot_probability"] = ex.near_robot_probability
+        out["near_robot_gap"] = ex.near_robot_gap
+    return out
 
 
 def _neutral_actions(env) -> dict:
@@ -207,8 +211,8 @@ class Demo:
             ex = self.meta["advisor_excursions"]
         else:
             ex = self.meta["scenario"].get("phases", {}).get("advisor_excursions")
-        settings = Settings(**(ex or {}))
-        return Excursions.from_settings(settings) if settings.probability > 0 else None
+        excursions = Excursions.from_settings(Settings(**(ex or {})))
+        return excursions if excursions.active else None
 
     @property
     def advisor_noise(self) -> float:

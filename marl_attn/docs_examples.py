@@ -58,6 +58,7 @@ EXAMPLES: dict[str, Any] = {
     "seed": 7,
     "phases.fixed_consultations": ["lde_mn", "lde_ir"],
     "phases.phase3_lde_episodes": 30,
+    "phases.advisor_excursions.near_robot_probability": 0.1,
 }
 
 #: Learner sections and how their null fields are filled in (marl_attn.agents).

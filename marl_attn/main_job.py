@@ -92,12 +92,18 @@ def departures(scenario) -> list[str]:
         "much smaller rate from TD-weighted motor rewards afterwards"
     )
     ex = scenario.phases.advisor_excursions
-    if ex.probability > 0:
+    if ex.probability > 0 or ex.near_robot_probability:
+        near = (
+            ""
+            if ex.near_robot_probability is None
+            else f" ({ex.near_robot_probability:g} while another robot is within "
+            f"{ex.near_robot_gap:g} m beside or ahead)"
+        )
         out.append(
             f"in phase 1 the advisor is also taken off its path: at a motor step, with "
-            f"probability {ex.probability:g}, a motor action other than its choice is held for "
-            f"{ex.min_steps} to {ex.max_steps} steps (phases.advisor_excursions), the learners "
-            "imitating its choices there; the paper's advisor drives unperturbed"
+            f"probability {ex.probability:g}{near}, a motor action other than its choice is "
+            f"held for {ex.min_steps} to {ex.max_steps} steps (phases.advisor_excursions), the "
+            "learners imitating its choices there; the paper's advisor drives unperturbed"
         )
     out.extend(_imitation(lrn))
     out.extend(_per_lde(lrn))

@@ -302,7 +302,10 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             chosen_by = "advisor"
             held = None
             if self.excursions is not None:
-                held = self.excursions.step(self._advice, self._noise_rng)
+                t = w.truth
+                held = self.excursions.step(
+                    self._advice, self._noise_rng, t.nearest_obstacle_gap, t.nearest_obstacle_side
+                )
             if held is not None:
                 motor = held
                 chosen_by = "excursion" if motor != self._advice else "advisor"

@@ -229,6 +229,16 @@ class Excursions(_Model):
     )
     min_steps: int = Field(3, ge=1, description="motor steps an excursion lasts at least")
     max_steps: int = Field(8, ge=1, description="motor steps an excursion lasts at most")
+    near_robot_probability: float | None = Field(
+        None,
+        ge=0.0,
+        le=1.0,
+        description="the chance instead while another robot is within near_robot_gap to "
+        "the left, ahead or to the right (null: probability)",
+    )
+    near_robot_gap: float = Field(
+        0.5, gt=0.0, description="[m] body-to-body distance within which a robot is near"
+    )
 
     @model_validator(mode="after")
     def _steps(self) -> Excursions:

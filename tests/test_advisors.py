@@ -256,6 +256,21 @@ def test_demo_replay_reproduces_the_recorded_drive(demo_file):
     env.close()
 
 
+def test_a_demo_notes_near_robot_excursions(tmp_path):
+    ov = {"phases.advisor_excursions.probability": 0.0, "phases.advisor_noise": 0.0,
+          "phases.advisor_excursions.near_robot_probability": 0.3,
+          "phases.advisor_excursions.near_robot_gap": 0.4}  # fmt: skip
+    env = marl_attn.parallel_env("paper", phase=1, overrides=ov)
+    path = record_demo(env, tmp_path / "near.npz", episodes=1, seed=3, max_steps=5)
+    env.close()
+    demo = load_demo(path)
+    assert demo.meta["advisor_excursions"] == {"probability": 0.0, "min_steps": 3,
+                                               "max_steps": 8, "near_robot_probability": 0.3,
+                                               "near_robot_gap": 0.4}  # fmt: skip
+    ex = demo.excursions()
+    assert (ex.probability, ex.near_robot_probability, ex.near_robot_gap) == (0.0, 0.3, 0.4)
+
+
 def test_a_demo_with_excursions_replays_them(tmp_path):
     ov = {"phases.advisor_excursions.probability": 0.2, "phases.advisor_noise": 0.0}
     env = marl_attn.parallel_env("paper", phase=1, overrides=ov)
@@ -265,6 +280,7 @@ def test_a_demo_with_excursions_replays_them(tmp_path):
     assert demo.meta["advisor_excursions"] == {"probability": 0.2, "min_steps": 3,
                                                "max_steps": 8}  # fmt: skip
     assert demo.excursions().probability == 0.2
+    assert demo.excursions().near_robot_probability is None
     held = int(np.sum(demo.actions != demo.advice))
     assert held >= 10, f"only {held} of {len(demo.actions)} steps off the advisor's choice"
     env = marl_attn.parallel_env("paper", phase=1, advisor=DemoAdvisor(path), overrides=ov)

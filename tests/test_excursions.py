@@ -66,6 +66,9 @@ def test_no_excursions_draw_nothing():
         ({"phases.advisor_excursions.probability": 1.5}, "must be at most 1 (got 1.5)"),
         ({"phases.advisor_excursions.min_steps": 0}, "min_steps: must be at least 1 (got 0)"),
         ({"phases.advisor_excursions.min_steps": 9}, "min_steps 9 exceeds max_steps 8"),
+        ({"phases.advisor_excursions.near_robot_probability": 1.5}, "must be at most 1 (got 1.5)"),
+        ({"phases.advisor_excursions.near_robot_probability": "often"}, "must be a number"),
+        ({"phases.advisor_excursions.near_robot_gap": 0}, "must be more than 0 m (got 0)"),
     ],
 )
 def test_bad_settings_are_one_line_each(bad, message):
@@ -75,6 +78,69 @@ def test_bad_settings_are_one_line_each(bad, message):
     assert line.startswith("override: phases.advisor_excursions") and message in line, line
     with pytest.raises(ValueError, match="1 <= min_steps <= max_steps"):
         Excursions(0.1, 5, 4)
+
+
+def test_near_a_robot_the_start_probability_is_near_robot_probability():
+    ex = Excursions(0.0, 3, 3, near_robot_probability=1.0, near_robot_gap=0.5)
+    assert ex.active
+    assert ex.start_probability(0.3, "ahead") == 1.0
+    assert ex.start_probability(0.49, "left") == ex.start_probability(0.2, "right") == 1.0
+    assert ex.start_probability(0.3, "behind") == 0.0, "a robot behind is not near"
+    assert ex.start_probability(0.5, "ahead") == 0.0 and ex.start_probability() == 0.0
+    rng = np.random.default_rng(1)
+    before = rng.bit_generator.state
+    assert ex.step(advice=0, rng=rng, gap=0.8, side="ahead") is None
+    assert ex.step(advice=0, rng=rng, gap=0.1, side="behind") is None
+    assert rng.bit_generator.state == before, "probability 0 far from robots drew"
+    first = ex.step(advice=0, rng=rng, gap=0.3, side="ahead")
+    assert first is not None and first != 0
+    # once started it runs its length, near a robot or not
+    assert [ex.step(advice=0, rng=rng, gap=2.0, side="none") for _ in range(2)] == [first] * 2
+    assert not ex.running
+    # without near_robot_probability the gap does not matter
+    plain = Excursions(0.25, 3, 8)
+    assert not plain.active or plain.start_probability(0.1, "ahead") == 0.25
+    assert plain.start_probability(0.1, "ahead") == plain.start_probability(3.0, "none") == 0.25
+    assert not Excursions(0.0, 3, 8).active and not Excursions(0.0, 3, 8, 0.0).active
+    with pytest.raises(ValueError, match="near_robot_gap must be positive"):
+        Excursions(0.1, 3, 8, 0.2, near_robot_gap=0.0)
+    with pytest.raises(ValueError, match=r"probability must lie in \[0, 1\], got 2"):
+        Excursions(0.1, 3, 8, 2.0)
+
+
+def test_near_robot_excursions_start_only_near_a_robot():
+    """Phase 1 with excursions only near robots (probability 0): every excursion starts at a
+    step whose state has a robot within the gap beside or ahead, and there are some."""
+    ov = {"phases.advisor_noise": 0.0, "phases.advisor_excursions.probability": 0.0,
+          "phases.advisor_excursions.near_robot_probability": 0.5,
+          "phases.advisor_excursions.near_robot_gap": 0.4}  # fmt: skip
+    env = marl_attn.parallel_env("paper", phase=1, overrides=ov)
+    _, infos = env.reset(seed=0)
+    acts = {a: {"belief": np.full(5, 0.2, np.float32), "expertness": np.ones(1, np.float32)}
+            for a in env.agents}  # fmt: skip
+    starts, near_steps, steps = [], 0, 0
+    truth = infos["lde_mn"]["truth"]
+    running = False
+    while steps < 600:
+        near = truth["nearest_obstacle_gap"] < 0.4 and truth["nearest_obstacle_side"] != "behind"
+        _, _, _, _, infos = env.step(acts)
+        info = infos["lde_mn"]
+        steps += 1
+        near_steps += near
+        if env.excursions.running or info["chosen_by"] == "excursion":
+            if not running:
+                starts.append(near)
+            running = env.excursions.running
+        else:
+            running = False
+        truth = info["truth"]
+        if not env.agents:
+            _, infos = env.reset()
+            truth, running = infos["lde_mn"]["truth"], False
+    env.close()
+    assert near_steps >= 20, f"{near_steps} of {steps} steps near a robot"
+    assert len(starts) >= 5, f"{len(starts)} excursions in {steps} steps ({near_steps} near)"
+    assert all(starts), f"excursions started far from every robot: {starts}"
 
 
 def _drive(overrides: dict, steps: int = 240):

@@ -205,6 +205,11 @@ def test_the_report_lists_the_bundled_recipes_departures_and_not_the_papers_own(
             "probability 0.05, a motor action other than its choice is held for 3 to 8 steps "
             "(phases.advisor_excursions), the learners imitating its choices there; the "
             "paper's advisor drives unperturbed") in ex, ex
+    near = departures(load_scenario("paper", **{
+        "phases.advisor_excursions.near_robot_probability": 0.1,
+    }))  # fmt: skip
+    assert any("with probability 0.03 (0.1 while another robot is within 0.5 m beside or "
+               "ahead), a motor action" in d for d in near), near  # fmt: skip
     none = departures(load_scenario("paper", **{"phases.advisor_excursions.probability": 0}))
     assert not any("excursions" in d for d in none), none
     frozen = departures(load_scenario("paper", **{
