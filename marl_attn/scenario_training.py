@@ -225,7 +225,8 @@ class Excursions(_Model):
         0.0,
         ge=0.0,
         le=1.0,
-        description="the chance that an excursion starts at a phase-1 motor step (0: none)",
+        description="the chance that an excursion starts at a phase-1 motor step (0: none, "
+        "but where near_robot_probability is set)",
     )
     min_steps: int = Field(3, ge=1, description="motor steps an excursion lasts at least")
     max_steps: int = Field(8, ge=1, description="motor steps an excursion lasts at most")
