@@ -99,7 +99,7 @@ def test_near_a_robot_the_start_probability_is_near_robot_probability():
     assert not ex.running
     # without near_robot_probability the gap does not matter
     plain = Excursions(0.25, 3, 8)
-    assert not plain.active or plain.start_probability(0.1, "ahead") == 0.25
+    assert plain.active
     assert plain.start_probability(0.1, "ahead") == plain.start_probability(3.0, "none") == 0.25
     assert not Excursions(0.0, 3, 8).active and not Excursions(0.0, 3, 8, 0.0).active
     with pytest.raises(ValueError, match="near_robot_gap must be positive"):
