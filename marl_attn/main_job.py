@@ -15,6 +15,7 @@ from pathlib import Path
 
 from marl_attn.agents.acl import CALIBRATION_FAILURE_HORIZON, CALIBRATION_Q
 from marl_attn.agents.lde import ENSEMBLE_BOOST
+from marl_attn.excursions import Excursions
 from marl_attn.scenario_training import lde_kind
 
 PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "phase 3 (ACL)"}
@@ -92,7 +93,7 @@ def departures(scenario) -> list[str]:
         "much smaller rate from TD-weighted motor rewards afterwards"
     )
     ex = scenario.phases.advisor_excursions
-    if ex.probability > 0 or ex.near_robot_probability:
+    if Excursions.from_settings(ex).active:
         near = (
             ""
             if ex.near_robot_probability is None
