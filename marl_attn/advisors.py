@@ -180,6 +180,13 @@ class ScriptedAdvisor:
         self._v = np.array([[body[a][0]] + [body[b][0]] * (h - 1) for a, b in pairs])
         self._w = np.array([[body[a][1]] + [body[b][1]] * (h - 1) for a, b in pairs])
         self._periods = np.arange(1, h + 1, dtype=float)
+        # what each period of a rollout needs that does not depend on the start pose
+        self._steps = []
+        for k in range(h):
+            v, w = self._v[:, k], self._w[:, k]
+            turning = np.abs(w) > 1e-9
+            r = np.where(turning, v / np.where(turning, w, 1.0), 0.0)
+            self._steps.append((w * self.dt, turning, r, v * self.dt))
         reach = self.vmax * self.dt * h
         self._behind = int(0.1 / self.track.step)
         self._ahead = int((reach + 0.2) / self.track.step)
@@ -327,15 +334,13 @@ class ScriptedAdvisor:
         y = np.empty((n, h))
         yaw = np.empty((n, h))
         px, py, pyaw = np.full(n, x0), np.full(n, y0), np.full(n, yaw0)
-        for k in range(h):
-            v, w = self._v[:, k], self._w[:, k]
-            yaw1 = pyaw + w * self.dt
-            turning = np.abs(w) > 1e-9
-            r = np.where(turning, v / np.where(turning, w, 1.0), 0.0)
-            line = v * self.dt
-            px = px + np.where(turning, r * (np.sin(yaw1) - np.sin(pyaw)), line * np.cos(pyaw))
-            py = py + np.where(turning, -r * (np.cos(yaw1) - np.cos(pyaw)), line * np.sin(pyaw))
-            pyaw = yaw1
+        sin0, cos0 = np.sin(pyaw), np.cos(pyaw)
+        for k, (turn, turning, r, line) in enumerate(self._steps):
+            yaw1 = pyaw + turn
+            sin1, cos1 = np.sin(yaw1), np.cos(yaw1)
+            px = px + np.where(turning, r * (sin1 - sin0), line * cos0)
+            py = py + np.where(turning, -r * (cos1 - cos0), line * sin0)
+            pyaw, sin0, cos0 = yaw1, sin1, cos1
             x[:, k], y[:, k], yaw[:, k] = px, py, pyaw
         return x, y, yaw
 
@@ -349,13 +354,18 @@ class ScriptedAdvisor:
         idx = (i0 + offsets) % n
         pts, tans = tr.points[idx], tr.tangents[idx]
         rel = (i0 * tr.step - s0) + offsets * tr.step
-        xy = np.stack([x.ravel(), y.ravel()], axis=1)
-        d2 = ((xy[:, None, :] - pts[None, :, :]) ** 2).sum(axis=2)
+        px, py = x.reshape(-1), y.reshape(-1)
+        # squared distances of every pose to every point: dx * dx + dy * dy is the same sum
+        # of two squares as ((xy - pts) ** 2).sum(axis=2), bit for bit, at a seventh the time
+        dx = px[:, None] - pts[:, 0]
+        dy = py[:, None] - pts[:, 1]
+        d2 = dx * dx
+        d2 += dy * dy
         j = np.argmin(d2, axis=1)
-        d = xy - pts[j]
+        d0, d1 = px - pts[j, 0], py - pts[j, 1]
         tj = tans[j]
-        along = d[:, 0] * tj[:, 0] + d[:, 1] * tj[:, 1]
-        lat = -d[:, 0] * tj[:, 1] + d[:, 1] * tj[:, 0]
+        along = d0 * tj[:, 0] + d1 * tj[:, 1]
+        lat = -d0 * tj[:, 1] + d1 * tj[:, 0]
         heading = np.arctan2(tj[:, 1], tj[:, 0])
         shape = x.shape
         return (rel[j] + along).reshape(shape), lat.reshape(shape), heading.reshape(shape)

@@ -54,6 +54,7 @@ class LDEAgent:
             )
         self.ensemble_boost, self.ensemble_contrast = ensemble_boost, ensemble_contrast
         self.is_full_observer = is_full_observer
+        self._out: tuple | None = None  # (the learner's kept belief, act's two arrays)
 
     @classmethod
     def for_agent(cls, agent: str, dim: int, seed: int | None = 0, **overrides) -> LDEAgent:
@@ -62,11 +63,14 @@ class LDEAgent:
         return cls(dim, seed=seed, **overrides)
 
     def act(self, observation, info=None) -> dict:
-        belief, expertness = self.learner.belief_expertness(observation)
-        return {
-            "belief": belief.astype(np.float32),
-            "expertness": np.array([expertness], dtype=np.float32),
-        }
+        kept = self.learner.kept_belief_expertness(observation)
+        out = self._out
+        if out is None or out[0] is not kept:  # asked again at the same input: the same
+            _, belief, expertness = kept
+            out = self._out = (
+                kept, belief.astype(np.float32), np.array([expertness], dtype=np.float32)
+            )
+        return {"belief": out[1].copy(), "expertness": out[2].copy()}
 
     def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
         if not info.get("motor_step"):

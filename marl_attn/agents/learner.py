@@ -140,6 +140,7 @@ class BayesianPartitionLearner:
         self.updates = 0
         self._prune_age = p.prune_age or 2.0 * dim
         self._prune_mass = p.prune_mass or dim + 1.0
+        self._inputs: list = []  # [(key, x as float64)] of the last two inputs (see _x)
         self.changed()
 
     def changed(self) -> None:
@@ -151,14 +152,24 @@ class BayesianPartitionLearner:
 
     # -- inference -----------------------------------------------------------------------
     def _x(self, x) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float64).reshape(-1)
-        if x.shape != (self.dim,):
-            raise ValueError(f"input must have {self.dim} values, got shape {x.shape}")
+        """x as a checked float64 vector (read-only). The last two inputs' are kept: a
+        learner acts at an input, learns there and at the next one, then acts at that."""
+        a = np.asarray(x)
+        key = (a.dtype.str, a.shape, a.tobytes())
+        kept = self._inputs
+        for k, v in kept:
+            if k == key:
+                return v
+        v = np.array(a, dtype=np.float64).reshape(-1)  # a copy: the caller may change a
+        if v.shape != (self.dim,):
+            raise ValueError(f"input must have {self.dim} values, got shape {v.shape}")
         # A finite sum means finite terms; only a non-finite one (a bad term, or an overflow)
         # needs the term-by-term test.
-        if not math.isfinite(x.sum()) and not np.isfinite(x).all():
-            raise ValueError(f"input has NaN or infinite values: {x.tolist()}")
-        return x
+        if not math.isfinite(v.sum()) and not np.isfinite(v).all():
+            raise ValueError(f"input has NaN or infinite values: {v.tolist()}")
+        v.flags.writeable = False
+        self._inputs = [(key, v), kept[0]] if kept else [(key, v)]
+        return v
 
     def log_prior(self) -> np.ndarray:
         lp = self._log_prior_unnormalised()
@@ -202,19 +213,26 @@ class BayesianPartitionLearner:
 
     def belief_expertness(self, x) -> tuple[np.ndarray, float]:
         """(belief(x), expertness(x)), sharing the densities of x."""
+        _, belief, expertness = self.kept_belief_expertness(x)
+        return belief.copy(), expertness
+
+    def kept_belief_expertness(self, x) -> tuple[bytes, np.ndarray, float]:
+        """(key, belief(x), expertness(x)) as kept until the state changes: the same tuple
+        while the input and the state are the same (the belief is read-only)."""
         x = self._x(x)
         key = x.tobytes()
         memo = self._memo
         if memo is not None and memo[0] == key:
-            return memo[1].copy(), memo[2]
+            return memo
         if not self.mix.n:
             belief, expertness = np.exp(self._log_belief(np.zeros(0))), 0.0
         else:
             logd = self.mix.log_density(x)
             belief = np.exp(self._log_belief(logd))
             expertness = self._expertness(self.mix.responsibilities(x, logd))
-        self._memo = (key, belief, expertness)
-        return belief.copy(), expertness
+        belief.flags.writeable = False
+        memo = self._memo = (key, belief, expertness)
+        return memo
 
     def act(self, x, greedy: bool = False, mask=None) -> int:
         """An action: greedy argmax of the belief, or explored (temperature or epsilon)."""
