@@ -150,21 +150,28 @@ class Mixture:
         """Move every used component towards x by its responsibility (exact weighted form)."""
         n = self.n
         self.age[:n] += 1.0
-        rows = np.flatnonzero(h)
-        if self._low_var or 4 * len(rows) > n:
-            rows = slice(0, n)  # every component (and the floor applies to every variance)
+        every = self._low_var or 4 * np.count_nonzero(h) > n
+        if every:  # every component (and the floor applies to every variance)
             self._low_var = False
-        hr = h[rows]
-        sp = self.sp[rows] + hr
-        self.sp[rows] = sp
+            rows = slice(0, n)
+            hr, sp, mu = h[:n], self.sp[:n], self.mu[:n]  # views: updated in place
+            sp += hr
+        else:
+            rows = np.flatnonzero(h)
+            hr = h[rows]
+            sp = self.sp[rows] + hr
+            self.sp[rows] = sp
+            mu = self.mu[rows]
         w = (hr / sp)[:, None]
-        mu = self.mu[rows]
         d = x - mu
         mu += w * d
-        self.mu[rows] = mu
         var = (1.0 - w) * (self.var[rows] + w * d * d)
-        np.maximum(var, self.var_floor, out=var)
-        self.var[rows] = var
+        if every:
+            var = np.maximum(var, self.var_floor, out=self.var[:n])
+        else:
+            self.mu[rows] = mu
+            np.maximum(var, self.var_floor, out=var)
+            self.var[rows] = var
         self.logdet[rows] = np.log(var).sum(axis=1)
         self._changed()
 
