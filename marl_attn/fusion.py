@@ -88,8 +88,11 @@ def single_agent(decisions: dict[str, tuple[np.ndarray, float]], agent: str) -> 
     return int(np.argmax(decisions[agent][0])), agent
 
 
+FLOOR = 1e-6  # the smallest belief value a product takes the log of
+
+
 def product_of_beliefs(
-    beliefs, floor: float = 1e-6, prior=None, power: float = 0.0
+    beliefs, floor: float = FLOOR, prior=None, power: float = 0.0
 ) -> np.ndarray:
     """The normalised product of beliefs (rows of 5; in log space, each value floored at
     ``floor``), divided by ``prior`` (5 label frequencies) to the power ``power`` when both are
@@ -98,11 +101,28 @@ def product_of_beliefs(
     rows = np.asarray(beliefs, dtype=np.float64).reshape(-1, N_MOTOR)
     if len(rows) == 0:
         return np.full(N_MOTOR, 1.0 / N_MOTOR)
-    logs = np.log(np.maximum(rows, floor)).sum(axis=0)
-    if prior is not None and power:
-        logs = logs - power * np.log(np.maximum(np.asarray(prior, dtype=np.float64), floor))
-    logs -= logs.max()
-    p = np.exp(logs)
+    return product_of_logs(np.log(np.maximum(rows, floor)), prior_offset(prior, power, floor))
+
+
+def prior_offset(prior, power: float, floor: float = FLOOR) -> np.ndarray | None:
+    """What :func:`product_of_beliefs` subtracts from the summed logs for ``prior`` to the
+    power ``power`` (None: nothing)."""
+    if prior is None or not power:
+        return None
+    return power * np.log(np.maximum(np.asarray(prior, dtype=np.float64), floor))
+
+
+def product_of_logs(logs: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
+    """:func:`product_of_beliefs` from its rows' logs ``log(max(belief, floor))`` (k, 5) and
+    :func:`prior_offset`: the same numbers, for callers that take the logs once for many
+    products of the same beliefs."""
+    if len(logs) == 0:
+        return np.full(N_MOTOR, 1.0 / N_MOTOR)
+    total = logs.sum(axis=0)
+    if offset is not None:
+        total = total - offset
+    total -= total.max()
+    p = np.exp(total)
     return p / p.sum()
 
 

@@ -204,3 +204,71 @@ def test_an_acl_context_values_each_option_by_its_critic():
     want = [c.value(h) + p for c, p in zip(ctx.q, prior, strict=True)]
     np.testing.assert_array_equal(ctx.values(f), want)
     assert len(set(want)) == 3 and ctx.mix.n > 1
+
+
+@pytest.mark.parametrize("scaling", ["fixed", "count"])
+def test_a_lessons_products_are_the_acls_products_of_the_consulted_beliefs(scaling):
+    """The ACL's hindsight lesson takes the seven beliefs' logs once: every attended set's
+    product is still exactly :meth:`ACLAgent.product` of its rows."""
+    from marl_attn.agents.acl import ACLAgent, _Products
+
+    rng = np.random.default_rng(9)
+    acl = ACLAgent(prior_power=0.5, prior_scaling=scaling, seed=0)
+    acl.label_counts = np.array([40.0, 7.0, 9.0, 3.0, 1.0])
+    beliefs = rng.dirichlet(np.ones(5), size=7).astype(np.float32)
+    beliefs[2, 4] = 0.0  # a zero: floored in the log, as the product floors it
+    products = _Products(acl, beliefs)
+    for key in range(128):
+        att = (key >> np.arange(7)) & 1 == 1
+        got = products.of(att)
+        np.testing.assert_array_equal(got, acl.product(beliefs[att]), err_msg=str(att))
+        assert products.of(att.copy()) is got  # computed once
+    assert products.of(np.zeros(7, dtype=bool)).tolist() == [0.2] * 5
+    assert not np.array_equal(products.of(np.eye(7, dtype=bool)[0]), products.of(np.ones(7, bool)))
+    with pytest.raises(ValueError, match="read-only"):
+        products.of(np.ones(7, dtype=bool))[0] = 1.0
+
+
+def test_an_input_changed_in_place_by_its_caller_is_a_new_input():
+    """The learner keeps its last inputs' float64 copies, not the caller's arrays."""
+    rng = np.random.default_rng(10)
+    lr = BayesianPartitionLearner(4, 5, sigma0=0.1)
+    for _ in range(50):
+        lr.update(rng.random(4), int(rng.integers(5)), -float(rng.random()), rng.random(4), False)
+    x = rng.random(4)  # float64: the caller's own array
+    before, orig = lr.belief(x), x.copy()
+    x[0] = 1.0 - x[0]
+    after = lr.belief(x)
+    np.testing.assert_array_equal(lr.belief(orig), before)  # the first input, asked again
+    fresh = Forgetful(4, 5, sigma0=0.1)
+    for attr in ("W", "N", "rsum"):
+        getattr(fresh, attr)[:] = getattr(lr, attr)
+    fresh.mix.set_state(lr.mix.state())
+    np.testing.assert_array_equal(after, fresh.belief(x.copy()))
+    assert not np.array_equal(before, after)
+    for given in (x.astype(np.float32), x.tolist()):  # other types of the same input
+        np.testing.assert_array_equal(lr.belief(given), fresh.belief(given))
+    with pytest.raises(ValueError, match="input must have 4 values"):
+        lr.belief(np.zeros(5))
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        lr.belief([0.1, np.nan, 0.2, 0.3])
+
+
+def test_an_lde_asked_twice_gives_equal_answers_each_its_own():
+    lde = LDEAgent.for_agent("lde_mn", 4, seed=0)
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        x = rng.random(4).astype(np.float32)
+        info = {"motor_step": True, "motor_action": 1, "advisor_action": 1,
+                "chosen_by": "advisor", "phase": 1}  # fmt: skip
+        lde.learn(x, lde.act(x), -0.1, rng.random(4).astype(np.float32), False, False, info)
+    a = lde.act(x)
+    keep = {k: v.copy() for k, v in a.items()}
+    a["belief"][:] = 0.0
+    a["expertness"][:] = 9.0
+    b = lde.act(x)
+    for k in keep:
+        np.testing.assert_array_equal(b[k], keep[k])
+        assert b[k].dtype == np.float32 and b[k] is not a[k]
+    lde.learn(x, b, -1.0, x, False, False, {**info, "motor_action": 3, "advisor_action": 3})
+    assert not np.array_equal(lde.act(x)["belief"], keep["belief"])  # learned: asked afresh
