@@ -537,4 +537,3 @@ class _Products:
             p = self.kept[key] = product_of_logs(self.logs[att], self.offsets[k])
             p.flags.writeable = False
         return p
-

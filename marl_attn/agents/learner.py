@@ -32,7 +32,8 @@ belief ** (1 / tau) (``exploration="temperature"``) or is epsilon-greedy.
 What the beliefs and the expertness read of the learner's state (the association's column
 sums, the prior, each component's expertness factor, and the last input's belief and
 expertness: an LDE is asked again with the same input at every consultation of a decision)
-is kept until the state changes; the results are the same numbers, computed once. Change the
+is kept until the state changes; the results are the same numbers, computed once (and the
+last two inputs' checked float64 copies, which depend on no state, are kept). Change the
 state only through the methods (``update``, ``imitate``, ``add_rewards``), or call
 :meth:`changed` after writing to its arrays.
 """
