@@ -210,14 +210,15 @@ def test_an_acl_context_values_each_option_by_its_critic():
 def test_a_lessons_products_are_the_acls_products_of_the_consulted_beliefs(scaling):
     """The ACL's hindsight lesson takes the seven beliefs' logs once: every attended set's
     product is still exactly :meth:`ACLAgent.product` of its rows."""
-    from marl_attn.agents.acl import ACLAgent, _Products
+    from marl_attn.agents.acl import ACLAgent
+    from marl_attn.agents.acl_products import LessonProducts
 
     rng = np.random.default_rng(9)
     acl = ACLAgent(prior_power=0.5, prior_scaling=scaling, seed=0)
     acl.label_counts = np.array([40.0, 7.0, 9.0, 3.0, 1.0])
     beliefs = rng.dirichlet(np.ones(5), size=7).astype(np.float32)
     beliefs[2, 4] = 0.0  # a zero: floored in the log, as the product floors it
-    products = _Products(acl, beliefs)
+    products = LessonProducts(acl, beliefs)
     for key in range(128):
         att = (key >> np.arange(7)) & 1 == 1
         got = products.of(att)

@@ -68,19 +68,11 @@ import numpy as np
 
 from marl_attn.agents import acl_relearn
 from marl_attn.agents.acl_context import Context
+from marl_attn.agents.acl_products import LessonProducts, acl_key, label_power
 from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
-from marl_attn.fusion import (
-    FLOOR,
-    N_LDES,
-    N_MOTOR,
-    prior_offset,
-    product_of_beliefs,
-    product_of_logs,
-)
+from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
 from marl_attn.task import FAILURE_ENDS
-
-_BITS = 1 << np.arange(N_LDES)  # an attended set's key: the sum of its LDEs' bits
 
 FORMAT = "marl_attn.acl/1"
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
@@ -219,7 +211,7 @@ class ACLAgent:
 
     @staticmethod
     def _key(attended) -> int:
-        return int(np.dot(np.asarray(attended, dtype=np.int64), _BITS))
+        return acl_key(attended)
 
     def label_prior(self) -> np.ndarray | None:
         """The advisor's label frequencies seen so far (one pseudo-count each), or None with
@@ -229,21 +221,14 @@ class ACLAgent:
             return None
         return self.label_counts / self.label_counts.sum()
 
-    def _power(self, k: int) -> float:
-        """The label prior's power in a product of k beliefs (see :meth:`product`)."""
-        power = self.config["prior_power"]
-        if self.config["prior_scaling"] == "count":
-            power *= (k - 1) / (N_LDES - 1)
-        return power
-
     def product(self, rows) -> np.ndarray:
         """The ACL's fusion of beliefs ``rows``: their normalised product, divided by the
         label prior to the power ``prior_power`` (uniform when no rows); with
         ``prior_scaling="count"`` to the power ``prior_power`` x (k - 1) / 6 for k rows (as
         naive Bayes, which divides k posteriors by the prior k - 1 times: all seven by
         ``prior_power``, one belief not at all)."""
-        # no rows: uniform, the power unused
-        return product_of_beliefs(rows, prior=self.label_prior(), power=self._power(len(rows)))
+        power = label_power(self.config, len(rows))  # no rows: uniform, the power unused
+        return product_of_beliefs(rows, prior=self.label_prior(), power=power)
 
     def _fused(self, beliefs: np.ndarray, attended) -> np.ndarray:
         return self.product(np.asarray(beliefs)[np.asarray(attended, dtype=bool)])
@@ -361,7 +346,7 @@ class ACLAgent:
                 label: int | None = None) -> None:  # fmt: skip
         """One motor step's hindsight targets for the attended sets of its decision (``label``:
         the advisor's action that step, if given)."""
-        products = _Products(self, beliefs)
+        products = LessonProducts(self, beliefs)
         all7 = products.of(np.ones(N_LDES, dtype=bool))
         teacher = int(np.argmax(all7))
         self.teacher_counts[teacher] += 1
@@ -399,11 +384,9 @@ class ACLAgent:
 
     def _max_allowed(self, att: np.ndarray, beliefs: np.ndarray, products=None) -> float:
         """max over the options allowed in attended set ``att`` of its current Q
-        (``products``: the beliefs' :class:`_Products`, if at hand)."""
+        (``products``: the beliefs' :class:`LessonProducts`, if at hand)."""
         allowed = self.options_at(att)
-        fused = None
-        if products is not None and self.config["state"] == "fused":
-            fused = products.of(att)
+        fused = products.of(att) if products and self.config["state"] == "fused" else None
         x = self.features(beliefs, att, fused)
         return float(np.max(np.where(allowed, self.values(att, x), -np.inf)))
 
@@ -510,30 +493,3 @@ class ACLAgent:
         agent.label_counts = np.asarray(meta.get("label_counts", np.ones(N_MOTOR)), float)
         agent.rng.bit_generator.state = meta["rng"]
         return agent
-
-
-class _Products:
-    """:meth:`ACLAgent.product` of one motor step's beliefs for any attended set, the same
-    numbers from the seven beliefs' logs taken once (and the label prior's offset once per
-    number of rows); each set's product is computed once (a lesson asks for a set as it
-    learns it and again as its predecessor's successor). For one lesson: the label prior
-    must not change while it lives."""
-
-    def __init__(self, acl: ACLAgent, beliefs):
-        self.acl = acl
-        rows = np.asarray(beliefs, dtype=np.float64).reshape(N_LDES, N_MOTOR)
-        self.logs = np.log(np.maximum(rows, FLOOR))
-        self.kept: dict[int, np.ndarray] = {}
-        self.offsets: dict[int, np.ndarray | None] = {}
-
-    def of(self, att: np.ndarray) -> np.ndarray:
-        key = ACLAgent._key(att)
-        p = self.kept.get(key)
-        if p is None:
-            att = np.asarray(att, dtype=bool)
-            k = int(np.count_nonzero(att))
-            if k not in self.offsets:
-                self.offsets[k] = prior_offset(self.acl.label_prior(), self.acl._power(k))
-            p = self.kept[key] = product_of_logs(self.logs[att], self.offsets[k])
-            p.flags.writeable = False
-        return p
