@@ -77,11 +77,10 @@ def departures(scenario) -> list[str]:
             "beliefs (decision fusion by product), not a learned motor choice"
         )
     if lrn.acl.prior_power:
-        scaling = (
-            "; a product of k beliefs to that power x (k - 1) / 6, prior_scaling: count"
-            if lrn.acl.prior_scaling == "count"
-            else ""
-        )
+        scaling = {
+            "count": "; a product of k beliefs to that power x (k - 1) / 6, prior_scaling: count",
+            "from_two": "; a single belief not divided, prior_scaling: from_two",
+        }.get(lrn.acl.prior_scaling, "")
         out.append(
             f"the ACL's product of the consulted beliefs (and of all seven, its hindsight "
             f"teacher) is divided by the advisor's label frequencies to the power "

@@ -148,10 +148,12 @@ class ACLHyper(_Hyper):
         "teacher) divided by the advisor's label frequencies to this power (0: off; each "
         "belief carries the label prior, the product counts it once per belief)",
     )
-    prior_scaling: Literal["fixed", "count"] | None = Field(
+    prior_scaling: Literal["fixed", "count", "from_two"] | None = Field(
         None,
-        description="prior_power for every product (fixed), or prior_power x (k - 1) / 6 for "
-        "a product of k beliefs (count: as naive Bayes, all seven prior_power, one belief 0)",
+        description="prior_power for every product (fixed), prior_power x (k - 1) / 6 for "
+        "a product of k beliefs (count: as naive Bayes, all seven prior_power, one belief 0), "
+        "or prior_power for two beliefs or more and 0 for one (from_two: the gist alone as "
+        "it is)",
     )
     max_consultations: int | None = Field(
         None,

@@ -206,7 +206,7 @@ def test_an_acl_context_values_each_option_by_its_critic():
     assert len(set(want)) == 3 and ctx.mix.n > 1
 
 
-@pytest.mark.parametrize("scaling", ["fixed", "count"])
+@pytest.mark.parametrize("scaling", ["fixed", "count", "from_two"])
 def test_a_lessons_products_are_the_acls_products_of_the_consulted_beliefs(scaling):
     """The ACL's hindsight lesson takes the seven beliefs' logs once: every attended set's
     product is still exactly :meth:`ACLAgent.product` of its rows."""

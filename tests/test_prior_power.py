@@ -8,6 +8,7 @@ import pytest
 import marl_attn
 from marl_attn import evaluation
 from marl_attn.agents.acl import ACLAgent
+from marl_attn.agents.acl_products import LessonProducts
 from marl_attn.baselines import FixedConsultations, RandomConsultations, plain_product
 from marl_attn.fusion import Consultations, product_of_beliefs
 from marl_attn.scenario import ScenarioError, load_scenario
@@ -149,8 +150,38 @@ def test_count_scaling_divides_a_product_of_k_beliefs_by_the_prior_k_minus_1_six
             acl.label_counts = prior * 100
             expected = product_of_beliefs(rows, prior=prior, power=power)
             assert acl.product(rows) == pytest.approx(expected), (k, scaling)
-    with pytest.raises(ValueError, match="prior_scaling must be 'fixed' or 'count', got 'k'"):
+    with pytest.raises(
+        ValueError, match="prior_scaling must be 'fixed', 'count' or 'from_two', got 'k'"
+    ):
         ACLAgent(prior_scaling="k")
+
+
+def test_from_two_scaling_leaves_a_single_belief_as_it_is_and_divides_two_or_more():
+    """With prior_scaling "from_two" one belief (the gist alone) is not divided, and a product
+    of two or more beliefs is divided by prior^power, as with "fixed"."""
+    prior = np.array([0.8, 0.05, 0.05, 0.05, 0.05])
+    for k in (1, 2, 3, 7):
+        rows = np.tile(LEANS_FAST, (k, 1))
+        acl = ACLAgent(prior_power=0.5, prior_scaling="from_two", seed=0)
+        acl.label_counts = prior * 100
+        expected = product_of_beliefs(rows, prior=prior, power=0.0 if k == 1 else 0.5)
+        assert acl.product(rows) == pytest.approx(expected), k
+        # the lesson's products give the same numbers
+        att = np.zeros(7, dtype=bool)
+        att[:k] = True
+        beliefs = np.tile(LEANS_FAST, (7, 1))
+        assert LessonProducts(acl, beliefs).of(att) == pytest.approx(expected), k
+    one = ACLAgent(prior_power=0.5, prior_scaling="from_two", seed=0)
+    one.label_counts = prior * 100
+    single = one.product(LEANS_FAST[None, :])
+    assert single == pytest.approx(LEANS_FAST, abs=1e-5)  # the belief itself (floored)
+    fixed = ACLAgent(prior_power=0.5, prior_scaling="fixed", seed=0)
+    fixed.label_counts = prior * 100
+    assert fixed.product(LEANS_FAST[None, :])[0] < 0.5  # "fixed" divides one belief too
+    # divided, "fast" (0.8 of the labels) loses share against the plain belief
+    assert one.product(np.tile(LEANS_FAST, (2, 1)))[0] < product_of_beliefs(
+        np.tile(LEANS_FAST, (2, 1))
+    )[0]
 
 
 def test_a_prior_power_without_the_advisors_phase_3_labels_is_an_error():
@@ -159,3 +190,15 @@ def test_a_prior_power_without_the_advisors_phase_3_labels_is_an_error():
         load_scenario("paper", **{"learner.acl.prior_power": 0.5, "phases.advisor_labels": []})
     ok = load_scenario("paper", **{"learner.acl.prior_power": 0.5})
     assert ok.learner.acl.prior_power == 0.5
+
+
+def test_the_report_names_the_from_two_scaling_and_a_bad_scaling_is_one_line():
+    from marl_attn.main_job import departures
+
+    lines = " ".join(departures(load_scenario("paper", **{
+        "learner.acl.prior_power": 0.5, "learner.acl.prior_scaling": "from_two"})))  # fmt: skip
+    assert "to the power 0.5 (learner.acl.prior_power; a single belief not divided, " \
+        "prior_scaling: from_two)" in lines
+    with pytest.raises(ScenarioError, match="learner.acl.prior_scaling") as e:
+        load_scenario("paper", **{"learner.acl.prior_scaling": "twice"})
+    assert "\n" not in str(e.value)

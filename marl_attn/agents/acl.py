@@ -52,8 +52,9 @@ calibration the ACL learns from the episode's outcome which misses those were.
 With ``prior_power`` = c > 0 the ACL counts the advisor's labels (infos' ``advisor_action``
 on motor steps, one pseudo-count each) and divides every product it makes, of the consulted
 beliefs and of all seven (the hindsight teacher), by their frequencies to the power c
-(:meth:`product`; ``prior_scaling="count"``: c x (k - 1) / 6 for k beliefs): each LDE's
-belief carries the label prior, and a product counts it once per belief.
+(:meth:`product`; ``prior_scaling="count"``: c x (k - 1) / 6 for k beliefs; ``"from_two"``:
+c for two beliefs or more, a single belief (the gist alone) as it is): each LDE's belief
+carries the label prior, and a product counts it once per belief.
 
 With ``relearn_passes`` = P > 0 the calibrating ACL keeps every motor step of the calibration
 episodes, and :meth:`relearn` learns every value again from nothing on them
@@ -68,7 +69,7 @@ import numpy as np
 
 from marl_attn.agents import acl_relearn
 from marl_attn.agents.acl_context import Context
-from marl_attn.agents.acl_products import LessonProducts, acl_key, label_power
+from marl_attn.agents.acl_products import PRIOR_SCALINGS, LessonProducts, acl_key, label_power
 from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
 from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
@@ -131,8 +132,10 @@ class ACLAgent:
             )
         if not 0.0 <= prior_power <= 7.0:
             raise ValueError(f"prior_power must lie in [0, 7], got {prior_power}")
-        if prior_scaling not in ("fixed", "count"):
-            raise ValueError(f"prior_scaling must be 'fixed' or 'count', got {prior_scaling!r}")
+        if prior_scaling not in PRIOR_SCALINGS:
+            raise ValueError(
+                f"prior_scaling must be 'fixed', 'count' or 'from_two', got {prior_scaling!r}"
+            )
         if relearn_passes < 0:
             raise ValueError(f"relearn_passes must be 0 (off) or more, got {relearn_passes}")
         if max_consultations is not None and not 1 <= max_consultations <= N_LDES:
@@ -226,7 +229,8 @@ class ACLAgent:
         label prior to the power ``prior_power`` (uniform when no rows); with
         ``prior_scaling="count"`` to the power ``prior_power`` x (k - 1) / 6 for k rows (as
         naive Bayes, which divides k posteriors by the prior k - 1 times: all seven by
-        ``prior_power``, one belief not at all)."""
+        ``prior_power``, one belief not at all); with ``"from_two"`` to the power
+        ``prior_power`` for two rows or more, one row as it is."""
         power = label_power(self.config, len(rows))  # no rows: uniform, the power unused
         return product_of_beliefs(rows, prior=self.label_prior(), power=power)
 

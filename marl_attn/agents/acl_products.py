@@ -16,12 +16,19 @@ def acl_key(attended) -> int:
     return int(np.dot(np.asarray(attended, dtype=np.int64), _BITS))
 
 
+PRIOR_SCALINGS = ("fixed", "count", "from_two")
+
+
 def label_power(config: dict, k: int) -> float:
-    """The label prior's power in the ACL's product of k beliefs (``prior_scaling`` "count":
-    ``prior_power`` x (k - 1) / 6)."""
+    """The label prior's power in the ACL's product of k beliefs: ``prior_power`` ("fixed"),
+    ``prior_power`` x (k - 1) / 6 ("count"), or ``prior_power`` from two beliefs on and 0
+    for one ("from_two": a single belief is used as it is)."""
     power = config["prior_power"]
-    if config["prior_scaling"] == "count":
+    scaling = config["prior_scaling"]
+    if scaling == "count":
         power *= (k - 1) / (N_LDES - 1)
+    elif scaling == "from_two" and k < 2:
+        power = 0.0
     return power
 
 
