@@ -152,8 +152,8 @@ class ACLHyper(_Hyper):
         None,
         description="prior_power for every product (fixed), prior_power x (k - 1) / 6 for "
         "a product of k beliefs (count: as naive Bayes, all seven prior_power, one belief 0), "
-        "or prior_power for two beliefs or more and 0 for one (from_two: the gist alone as "
-        "it is)",
+        "or prior_power for two beliefs or more and 0 for one (from_two: a one-LDE gist "
+        "alone as it is)",
     )
     max_consultations: int | None = Field(
         None,

@@ -53,8 +53,8 @@ With ``prior_power`` = c > 0 the ACL counts the advisor's labels (infos' ``advis
 on motor steps, one pseudo-count each) and divides every product it makes, of the consulted
 beliefs and of all seven (the hindsight teacher), by their frequencies to the power c
 (:meth:`product`; ``prior_scaling="count"``: c x (k - 1) / 6 for k beliefs; ``"from_two"``:
-c for two beliefs or more, a single belief (the gist alone) as it is): each LDE's belief
-carries the label prior, and a product counts it once per belief.
+c for two beliefs or more, a single belief (a one-LDE gist alone) as it is): each LDE's
+belief carries the label prior, and a product counts it once per belief.
 
 With ``relearn_passes`` = P > 0 the calibrating ACL keeps every motor step of the calibration
 episodes, and :meth:`relearn` learns every value again from nothing on them
@@ -133,9 +133,8 @@ class ACLAgent:
         if not 0.0 <= prior_power <= 7.0:
             raise ValueError(f"prior_power must lie in [0, 7], got {prior_power}")
         if prior_scaling not in PRIOR_SCALINGS:
-            raise ValueError(
-                f"prior_scaling must be 'fixed', 'count' or 'from_two', got {prior_scaling!r}"
-            )
+            names = ", ".join(map(repr, PRIOR_SCALINGS[:-1])) + f" or {PRIOR_SCALINGS[-1]!r}"
+            raise ValueError(f"prior_scaling must be {names}, got {prior_scaling!r}")
         if relearn_passes < 0:
             raise ValueError(f"relearn_passes must be 0 (off) or more, got {relearn_passes}")
         if max_consultations is not None and not 1 <= max_consultations <= N_LDES:
@@ -212,10 +211,6 @@ class ACLAgent:
             self.contexts[key] = ctx
         return ctx
 
-    @staticmethod
-    def _key(attended) -> int:
-        return acl_key(attended)
-
     def label_prior(self) -> np.ndarray | None:
         """The advisor's label frequencies seen so far (one pseudo-count each), or None with
         ``prior_power`` 0: the product of consulted beliefs is divided by this to the power
@@ -226,11 +221,8 @@ class ACLAgent:
 
     def product(self, rows) -> np.ndarray:
         """The ACL's fusion of beliefs ``rows``: their normalised product, divided by the
-        label prior to the power ``prior_power`` (uniform when no rows); with
-        ``prior_scaling="count"`` to the power ``prior_power`` x (k - 1) / 6 for k rows (as
-        naive Bayes, which divides k posteriors by the prior k - 1 times: all seven by
-        ``prior_power``, one belief not at all); with ``"from_two"`` to the power
-        ``prior_power`` for two rows or more, one row as it is."""
+        label prior to the power :func:`~marl_attn.agents.acl_products.label_power` gives
+        for k rows (``prior_power``, scaled by ``prior_scaling``; uniform when no rows)."""
         power = label_power(self.config, len(rows))  # no rows: uniform, the power unused
         return product_of_beliefs(rows, prior=self.label_prior(), power=power)
 
@@ -300,7 +292,7 @@ class ACLAgent:
     def values(self, attended, x) -> np.ndarray:
         """Q of every option in an attended set at its state ``x`` (:meth:`features`; with
         ``state="fused"`` the fused belief), the prior where unseen."""
-        ctx = self.contexts.get(self._key(attended))
+        ctx = self.contexts.get(acl_key(attended))
         return ctx.values(np.asarray(x)) if ctx else self._prior()
 
     # -- learning ------------------------------------------------------------------------
@@ -390,7 +382,9 @@ class ACLAgent:
         """max over the options allowed in attended set ``att`` of its current Q
         (``products``: the beliefs' :class:`LessonProducts`, if at hand)."""
         allowed = self.options_at(att)
-        fused = products.of(att) if products and self.config["state"] == "fused" else None
+        fused = None
+        if products is not None and self.config["state"] == "fused":
+            fused = products.of(att)
         x = self.features(beliefs, att, fused)
         return float(np.max(np.where(allowed, self.values(att, x), -np.inf)))
 
@@ -421,7 +415,7 @@ class ACLAgent:
             nxt = att.copy()
             nxt[i] = True
             targets[int(i)] = self.costs[i] + self._max_allowed(nxt, beliefs, products)
-        self._context(self._key(att)).regress(self.features(beliefs, att, fused), targets)
+        self._context(acl_key(att)).regress(self.features(beliefs, att, fused), targets)
 
     def _learn_td(self, obs, action: int, reward, next_obs, terminated, info) -> None:
         attended = np.asarray(obs["attended"])
@@ -442,7 +436,7 @@ class ACLAgent:
             v = np.where(n_allowed, self.values(n_att, n_x), -np.inf).max()
             gamma = self.config["gamma"] if motor else self.config["gamma_mental"]
             target = float(reward) + gamma * float(v)
-        self._context(self._key(attended)).regress(x, {option: target})
+        self._context(acl_key(attended)).regress(x, {option: target})
         if motor:
             self.decisions += 1
 

@@ -1,6 +1,7 @@
-"""The products of one motor step's consulted beliefs that an ACL lesson asks for: the ACL's
-fusion (:meth:`marl_attn.agents.acl.ACLAgent.product`) of any attended set, the same numbers
-computed from the seven beliefs' logs taken once."""
+"""The ACL's products of consulted beliefs: an attended set's key, the label prior's power in
+a product of k beliefs (``prior_scaling``), and the products one motor step's lesson asks
+for (the ACL's fusion, :meth:`marl_attn.agents.acl.ACLAgent.product`, of any attended set,
+the same numbers computed from the seven beliefs' logs taken once)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ PRIOR_SCALINGS = ("fixed", "count", "from_two")
 def label_power(config: dict, k: int) -> float:
     """The label prior's power in the ACL's product of k beliefs: ``prior_power`` ("fixed"),
     ``prior_power`` x (k - 1) / 6 ("count"), or ``prior_power`` from two beliefs on and 0
-    for one ("from_two": a single belief is used as it is)."""
+    for one ("from_two": a single belief, e.g. a one-LDE gist alone, is used as it is)."""
     power = config["prior_power"]
     scaling = config["prior_scaling"]
     if scaling == "count":
