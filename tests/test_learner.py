@@ -310,3 +310,31 @@ def test_full_critic_step_equals_the_numpy_formulas():
             P = 0.5 * (P + P.T)
     assert np.allclose(fast.P, P, rtol=1e-12, atol=1e-15)
     assert np.allclose(fast.w, w, rtol=1e-12, atol=1e-15)
+
+
+def test_diagonal_critic_step_equals_the_numpy_formulas():
+    """The compiled diagonal step (kernels.diagonal_td) against its formulas in numpy, TD
+    steps (phi - gamma phi', shorter than the weights) and regressions."""
+    rng = np.random.default_rng(4)
+    crit = KalmanCritic(50, gamma=0.9, mode="diagonal")
+    w, P = np.zeros(50), np.full(50, crit.p0)
+    for t in range(400):
+        n = 30 + t % 20
+        phi = rng.random(n) * (rng.random(n) < 0.4)
+        nxt = None if t % 7 == 0 else rng.random(n)
+        r = -float(rng.random())
+        y, s = crit.regress(phi, r) if t % 5 == 0 else crit.td(phi, r, nxt)
+        h = np.zeros(50)
+        h[:n] = phi
+        if nxt is not None and t % 5:
+            h[:n] -= 0.9 * nxt
+        P += crit.q
+        ph = P * h
+        s_ref = h @ ph + crit.r_var
+        y_ref = r - h @ w
+        w += ph / s_ref * y_ref
+        P = np.maximum(P - ph / s_ref * ph, 1e-12)
+        assert (y, s) == (pytest.approx(y_ref, rel=1e-12), pytest.approx(s_ref, rel=1e-12))
+    assert np.allclose(crit.w, w, rtol=1e-10, atol=1e-14)
+    assert np.allclose(crit.P, P, rtol=1e-12, atol=1e-15)
+    assert crit.P.min() >= 1e-12 and np.isfinite(crit.w).all()

@@ -18,13 +18,18 @@ class Context:
         self.mix = Mixture(dim, k_max=k_max, sigma0=sigma0)
         self.prior = prior  # each option's value before any evidence
         self.q = [KalmanCritic(k_max, gamma=0.0, p0=p0, q=q, r_var=r) for _ in prior]
+        # the options' weights as the rows of one matrix (each critic's w is its row, a
+        # view; the critics change their weights in place): the values are one product
+        self.w = np.stack([c.w for c in self.q])
+        for o, c in enumerate(self.q):
+            c.w = self.w[o]
 
     def values(self, f: np.ndarray) -> np.ndarray:
         if self.mix.n == 0:
             return self.prior.copy()
         h = self.mix.responsibilities(f)
         k = len(h)
-        return np.array([c.w[:k] @ h for c in self.q]) + self.prior  # each c.value(h)
+        return self.w[:, :k] @ h + self.prior  # each c.value(h)
 
     def regress(self, f: np.ndarray, targets: dict[int, float]) -> None:
         _, d2 = self.mix.maybe_add(f)

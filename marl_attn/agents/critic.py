@@ -10,7 +10,8 @@ and S its variance. The same filter, with H = phi(x) and z a target, is a Kalman
 ``backend="fast"`` (the default) is the same predict and update written as the rank-one
 update they reduce to for a scalar observation (about 5 times faster at 64 features; the
 tests check it against filterpy to 1e-10). ``mode="diagonal"`` keeps only the diagonal of P,
-for many features (O(n) a step instead of O(n^2)).
+for many features (O(n) a step instead of O(n^2); one compiled loop,
+:func:`marl_attn.agents.kernels.diagonal_td`).
 
 Features below the smallest normal double (about 2.2e-308; responsibilities far from every
 component underflow there) count as 0 in the full filter: a subnormal number costs a
@@ -22,7 +23,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg.blas import dgemm
 
+from marl_attn.agents import kernels
+
 _TINY = np.finfo(np.float64).tiny  # the smallest normal double
+_NONE = np.zeros(0)  # no next features (the diagonal kernel's phi_next)
 
 
 class KalmanCritic:
@@ -68,6 +72,10 @@ class KalmanCritic:
 
     def td(self, phi: np.ndarray, r: float, phi_next: np.ndarray | None) -> tuple[float, float]:
         """One TD step; returns (TD error, its variance S). ``phi_next`` None: episode end."""
+        if self.mode == "diagonal":
+            nxt = _NONE if phi_next is None or self.gamma == 0.0 else phi_next
+            return kernels.diagonal_td(self.w, self.P, phi, nxt, self.gamma, self.q,
+                                       self.r_var, float(r))  # fmt: skip
         h = np.zeros(self.n)
         h[: len(phi)] = phi
         if phi_next is not None and self.gamma != 0.0:
@@ -76,11 +84,15 @@ class KalmanCritic:
 
     def regress(self, phi: np.ndarray, target: float) -> tuple[float, float]:
         """One Kalman regression step of w . phi towards ``target``; returns (error, S)."""
+        if self.mode == "diagonal":
+            return kernels.diagonal_td(self.w, self.P, phi, _NONE, 0.0, self.q, self.r_var,
+                                       float(target))  # fmt: skip
         h = np.zeros(self.n)
         h[: len(phi)] = phi
         return self._step(h, target)
 
     def _step(self, h: np.ndarray, z: float) -> tuple[float, float]:
+        """The full filter's step with the row h (the diagonal one is kernels.diagonal_td)."""
         if self._kf is not None:
             kf = self._kf
             kf.predict()
@@ -88,33 +100,22 @@ class KalmanCritic:
             self.w[:] = kf.x.ravel()
             self.P = kf.P
             return float(kf.y[0, 0]), float(kf.S[0, 0])
-        if self.mode == "full":
-            P = self.P
-            P.reshape(-1)[:: self.n + 1] += self.q  # predict: P + q I (F = I)
-            h[np.abs(h) < _TINY] = 0.0  # no subnormal features (see the module docstring)
-            y = z - h @ self.w
-            ph = P @ h
-            s = float(h @ ph) + self.r_var
-            k = ph / s
-            self.w += k * y
-            # P -= np.outer(k, ph) in place, as a BLAS product with one inner term added to P
-            # (P.T is P in Fortran order): each entry is P - round(k_i ph_j), as numpy's (the
-            # tests compare), without the (n, n) temporary and in a third of the time.
-            P = self.P = dgemm(-1.0, ph[:, None], k[None, :], beta=1.0, c=P.T, overwrite_c=1).T
-            self._steps += 1
-            if self._steps % 64 == 0:  # keep P symmetric against round-off
-                P += P.T
-                P *= 0.5
-            return float(y), s
         P = self.P
-        P += self.q
+        P.reshape(-1)[:: self.n + 1] += self.q  # predict: P + q I (F = I)
+        h[np.abs(h) < _TINY] = 0.0  # no subnormal features (see the module docstring)
         y = z - h @ self.w
-        ph = P * h
+        ph = P @ h
         s = float(h @ ph) + self.r_var
         k = ph / s
         self.w += k * y
-        P -= k * ph
-        np.maximum(P, 1e-12, out=P)
+        # P -= np.outer(k, ph) in place, as a BLAS product with one inner term added to P
+        # (P.T is P in Fortran order): each entry is P - round(k_i ph_j), as numpy's (the
+        # tests compare), without the (n, n) temporary and in a third of the time.
+        P = self.P = dgemm(-1.0, ph[:, None], k[None, :], beta=1.0, c=P.T, overwrite_c=1).T
+        self._steps += 1
+        if self._steps % 64 == 0:  # keep P symmetric against round-off
+            P += P.T
+            P *= 0.5
         return float(y), s
 
     def permute(self, order: np.ndarray, n_used: int) -> None:

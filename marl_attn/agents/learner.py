@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_attn.agents import kernels
 from marl_attn.agents.critic import KalmanCritic
 from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.mixture import Mixture
@@ -184,16 +185,12 @@ class BayesianPartitionLearner:
         # W[j, i]): two sums over W instead of (n, A) logs and exps. ``top`` and the prior's
         # normaliser are the same for every action and cancel in the normalisation. The
         # largest term of each sum is at least eps_w / sum_j W[j, i]: no sum underflows.
-        # einsum, not a matrix product: BLAS rounds the columns differently, and actions with
-        # the same evidence must keep exactly the same belief (argmax ties).
-        W = self.W[:n]
-        e = np.exp(logd - logd.max())
+        # Each column is summed in the same order (kernels.log_belief): actions with the
+        # same evidence keep exactly the same belief (argmax ties).
         colsum = self._colsum
         if colsum is None:
-            colsum = self._colsum = np.einsum("ji->i", W)
-        like = np.einsum("ji,j->i", W, e) / colsum
-        lb = self._log_prior_unnormalised() + np.log(like)
-        return lb - _logsumexp(lb)
+            colsum = self._colsum = np.einsum("ji->i", self.W[:n])
+        return kernels.log_belief(self.W, n, logd, colsum, self._log_prior_unnormalised())
 
     def _log_prior_unnormalised(self) -> np.ndarray:
         lp = self._lprior

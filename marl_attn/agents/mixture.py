@@ -1,7 +1,8 @@
 """An incremental Gaussian mixture with diagonal covariances (after Heinen & Engel's IGMN).
 
 Components live in preallocated arrays of ``k_max`` slots; slots ``0 .. n-1`` are in use.
-All per-component work is vectorised over the used slots.
+All per-component work is one compiled loop over the used slots
+(:mod:`marl_attn.agents.kernels`).
 
 - Novelty: a point whose smallest squared Mahalanobis distance exceeds the chi-square
   quantile ``chi2(dim).ppf(1 - beta)`` starts a new component (mean = the point, variances
@@ -27,6 +28,8 @@ import math
 
 import numpy as np
 from scipy.stats import chi2
+
+from marl_attn.agents import kernels
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -71,19 +74,19 @@ class Mixture:
     # -- densities -----------------------------------------------------------------------
     def mahalanobis2(self, x: np.ndarray) -> np.ndarray:
         """(n,) squared Mahalanobis distances of x to the used components."""
+        return self._densities(x)[0]
+
+    def _densities(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.n
-        d = x - self.mu[:n]
-        d *= d
-        d /= self.var[:n]
-        return d.sum(axis=1)
+        cst = self.dim * LOG_2PI
+        return kernels.log_density(x, self.mu, self.var, self.logdet, n, cst)
 
     def _kept(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(squared distances, log densities) of x, computed once between changes (read-only)."""
         key = x.tobytes()
         memo = self._memo
         if memo is None or memo[0] != key:
-            d2 = self.mahalanobis2(x)
-            logd = self._log_density_of(d2)
+            d2, logd = self._densities(x)
             d2.flags.writeable = logd.flags.writeable = False
             memo = self._memo = (key, d2, logd)
             self._memo_h = None
@@ -113,10 +116,7 @@ class Mixture:
         logsp = self._logsp
         if logsp is None:
             logsp = self._logsp = np.log(np.maximum(self.sp[: self.n], 1e-12))
-        lw = logd + logsp
-        lw -= lw.max()
-        h = np.exp(lw)
-        h = h / h.sum()
+        h = kernels.responsibilities(logd, logsp)
         if kept:
             h.flags.writeable = False
             self._memo_h = h
@@ -148,31 +148,9 @@ class Mixture:
 
     def update(self, x: np.ndarray, h: np.ndarray) -> None:
         """Move every used component towards x by its responsibility (exact weighted form)."""
-        n = self.n
-        self.age[:n] += 1.0
-        every = self._low_var or 4 * np.count_nonzero(h) > n
-        if every:  # every component (and the floor applies to every variance)
-            self._low_var = False
-            rows = slice(0, n)
-            hr, sp, mu = h[:n], self.sp[:n], self.mu[:n]  # views: updated in place
-            sp += hr
-        else:
-            rows = np.flatnonzero(h)
-            hr = h[rows]
-            sp = self.sp[rows] + hr
-            self.sp[rows] = sp
-            mu = self.mu[rows]
-        w = (hr / sp)[:, None]
-        d = x - mu
-        mu += w * d
-        var = (1.0 - w) * (self.var[rows] + w * d * d)
-        if every:
-            var = np.maximum(var, self.var_floor, out=self.var[:n])
-        else:
-            self.mu[rows] = mu
-            np.maximum(var, self.var_floor, out=var)
-            self.var[rows] = var
-        self.logdet[rows] = np.log(var).sum(axis=1)
+        floor_all, self._low_var = self._low_var, False
+        kernels.update(x, h, self.mu, self.var, self.sp, self.logdet, self.age, self.n,
+                       self.var_floor, floor_all)  # fmt: skip
         self._changed()
 
     def prune(self, age: float, mass: float, keep: int) -> np.ndarray | None:
