@@ -142,3 +142,36 @@ def diagonal_td(w, P, phi, phi_next, gamma, q, r_var, z):
         p = P[j] - k * ph
         P[j] = p if p > 1e-12 else 1e-12
     return y, s
+
+
+@njit(cache=True)
+def shrink(W, h, against, eta, floor):
+    """W[j, b] = max(W[j, b] (1 - g), floor) with g = clip(eta h_j against_b, 0, 1), for
+    components 0 .. len(h)-1 (in place; each entry the same arithmetic as the numpy form)."""
+    actions = W.shape[1]
+    for j in range(h.shape[0]):
+        eh = eta * h[j]
+        for b in range(actions):
+            g = eh * against[b]
+            if g < 0.0:
+                g = 0.0
+            elif g > 1.0:
+                g = 1.0
+            v = W[j, b] * (1.0 - g)
+            W[j, b] = v if v > floor else floor
+
+
+@njit(cache=True)
+def weaken(W, h, a, rate, floor):
+    """A failure of action a (in place): W[j, a] = max(W[j, a] (1 - g_j), floor) and
+    g_j / (A - 1) added to every other action's W[j, b], g_j = rate h_j."""
+    actions = W.shape[1]
+    for j in range(h.shape[0]):
+        g = rate * h[j]
+        v = W[j, a] * (1.0 - g)
+        W[j, a] = v if v > floor else floor
+        if actions > 1:
+            spread = g / (actions - 1)
+            for b in range(actions):
+                if b != a:
+                    W[j, b] += spread

@@ -311,15 +311,7 @@ class BayesianPartitionLearner:
             self.W[:n, a] += eta * u * h
             self.N[a] += eta * u
         else:
-            g = eta * (-u) * h
-            col = self.W[:n, a]
-            np.maximum(col * (1.0 - g), p.eps_w, out=col)
-            self.W[:n, a] = col
-            if self.n_actions > 1:
-                spread = (g / (self.n_actions - 1))[:, None]
-                others = np.ones(self.n_actions, dtype=bool)
-                others[a] = False
-                self.W[:n, others] += spread
+            kernels.weaken(self.W, h, int(a), eta * (-u), p.eps_w)
         self.changed()
 
     def imitate(self, x, a: int, eta: float | None = None, u: float = 1.0, against=None) -> None:
@@ -339,11 +331,8 @@ class BayesianPartitionLearner:
         self._after_update()
 
     def _shrink(self, h: np.ndarray, against: np.ndarray, eta: float | None = None) -> None:
-        n = len(h)
         eta = self.eta if eta is None else eta
-        g = (eta * h)[None, :] * against[:, None]  # (A, n): fewer, longer rows than (n, A)
-        np.minimum(np.maximum(g, 0.0, out=g), 1.0, out=g)  # np.clip(g, 0, 1)
-        self.W[:n] = np.maximum(self.W[:n] * (1.0 - g.T), self.p.eps_w)
+        kernels.shrink(self.W, h, against, eta, self.p.eps_w)  # the factors clipped to [0, 1]
         self.changed()
 
     def update(
