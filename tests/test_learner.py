@@ -338,3 +338,31 @@ def test_diagonal_critic_step_equals_the_numpy_formulas():
     assert np.allclose(crit.w, w, rtol=1e-10, atol=1e-14)
     assert np.allclose(crit.P, P, rtol=1e-12, atol=1e-15)
     assert crit.P.min() >= 1e-12 and np.isfinite(crit.w).all()
+
+
+def test_lessons_change_the_association_as_the_numpy_formulas():
+    """A product-aware lesson's shrink and a failure's weakening (compiled loops) give the
+    numbers of their numpy forms, entry for entry: floors, clipped factors, the spread."""
+    rng = np.random.default_rng(5)
+    lr = BayesianPartitionLearner(4, 5, seed=0, k_max=80, sigma0=0.1)
+    for t in range(300):
+        x, a = rng.random(4), int(rng.integers(5))
+        against = rng.random(5) * 1.5 - 0.2  # some factors clipped at 0 and at 1
+        W = lr.W.copy()
+        h = lr._absorb(lr._x(x), a)
+        n = len(h)
+        if t % 2:
+            lr._associate(h, a, 1.0)
+            lr._shrink(h, against)
+            W[:n, a] += lr.eta * h
+            g = np.clip((lr.eta * h)[None, :] * against[:, None], 0.0, 1.0)
+            W[:n] = np.maximum(W[:n] * (1.0 - g.T), lr.p.eps_w)
+        else:
+            u = -float(rng.random()) * 3
+            lr._associate(h, a, u)
+            g = lr.eta * (-u) * h
+            W[:n, a] = np.maximum(W[:n, a] * (1.0 - g), lr.p.eps_w)
+            others = np.arange(5) != a
+            W[:n, others] += (g / 4)[:, None]
+        assert np.array_equal(lr.W, W), t
+    assert lr.W.min() >= lr.p.eps_w
