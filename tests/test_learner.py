@@ -225,6 +225,15 @@ def test_errors_name_what_is_wrong():
         BayesianPartitionLearner(3, 5, sigma=0.1)
     with pytest.raises(ValueError, match="sigma0"):
         BayesianPartitionLearner(3, 5, sigma0=-1.0)
+    lr.imitate([0.1, 0.2, 0.3], 1)
+    before = lr.W.copy(), lr.mix.n, lr.updates
+    with pytest.raises(ValueError, match=r"against must give one weight per action \(5\)"):
+        lr.imitate([0.1, 0.2, 0.3], 1, against=[0.5, 0.5])
+    assert np.array_equal(lr.W, before[0]) and (lr.mix.n, lr.updates) == before[1:]
+    with pytest.raises(ValueError, match=r"a mixture over 3 numbers got an input of shape \(2,\)"):
+        lr.mix.log_density(np.zeros(2))
+    with pytest.raises(ValueError, match=r"h of shape \(1,\)"):
+        lr.mix.update(np.zeros(3), np.ones(4))
 
 
 # -- fast paths against their reference formulas ---------------------------------------------

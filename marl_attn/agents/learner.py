@@ -324,10 +324,15 @@ class BayesianPartitionLearner:
         """
         x = self._x(x)
         self._check_action(a)
+        if against is not None:
+            against = np.asarray(against, dtype=float)
+            if against.shape != (self.n_actions,):
+                raise ValueError(f"against must give one weight per action ({self.n_actions}), "
+                                 f"got shape {against.shape}")  # fmt: skip
         h = self._absorb(x, a)
         self._associate(h, a, float(u), eta)
         if against is not None:
-            self._shrink(h, np.asarray(against, dtype=float), eta)
+            self._shrink(h, against, eta)
         self._after_update()
 
     def _shrink(self, h: np.ndarray, against: np.ndarray, eta: float | None = None) -> None:

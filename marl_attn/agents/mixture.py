@@ -77,9 +77,9 @@ class Mixture:
         return self._densities(x)[0]
 
     def _densities(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n = self.n
-        cst = self.dim * LOG_2PI
-        return kernels.log_density(x, self.mu, self.var, self.logdet, n, cst)
+        if x.shape != (self.dim,):  # the compiled loop reads dim numbers of x, unchecked
+            raise ValueError(f"a mixture over {self.dim} numbers got an input of shape {x.shape}")
+        return kernels.log_density(x, self.mu, self.var, self.logdet, self.n, self.dim * LOG_2PI)
 
     def _kept(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(squared distances, log densities) of x, computed once between changes (read-only)."""
@@ -148,6 +148,11 @@ class Mixture:
 
     def update(self, x: np.ndarray, h: np.ndarray) -> None:
         """Move every used component towards x by its responsibility (exact weighted form)."""
+        if x.shape != (self.dim,) or h.shape != (self.n,):  # the loop reads them unchecked
+            raise ValueError(
+                f"update needs x of shape ({self.dim},) and h of shape ({self.n},), got "
+                f"{x.shape} and {h.shape}"
+            )
         floor_all, self._low_var = self._low_var, False
         kernels.update(x, h, self.mu, self.var, self.sp, self.logdet, self.age, self.n,
                        self.var_floor, floor_all)  # fmt: skip
