@@ -234,6 +234,12 @@ def test_errors_name_what_is_wrong():
         lr.mix.log_density(np.zeros(2))
     with pytest.raises(ValueError, match=r"h of shape \(1,\)"):
         lr.mix.update(np.zeros(3), np.ones(4))
+    crit = KalmanCritic(4, mode="diagonal")
+    with pytest.raises(ValueError, match=r"over 4 features got features of length 5$"):
+        crit.regress(np.ones(5), 1.0)
+    with pytest.raises(ValueError, match=r"length 3 and next features of length 6"):
+        crit.td(np.ones(3), 1.0, np.ones(6))
+    assert np.array_equal(crit.w, np.zeros(4)) and np.array_equal(crit.P, np.full(4, crit.p0))
 
 
 # -- fast paths against their reference formulas ---------------------------------------------
@@ -249,7 +255,7 @@ def _dense_update(mu, var, sp, x, h, floor):
 
 
 @pytest.mark.parametrize("sigma0", [0.02, 0.001])  # 0.001: new variances below the floor
-def test_sparse_mixture_update_equals_the_dense_formulas(sigma0):
+def test_mixture_update_equals_the_dense_formulas(sigma0):
     rng = np.random.default_rng(0)
     m = Mixture(3, k_max=60, sigma0=sigma0)
     for t in range(400):
@@ -264,6 +270,32 @@ def test_sparse_mixture_update_equals_the_dense_formulas(sigma0):
         m.update(x, h)
         for got, ref in zip((m.mu[:n], m.var[:n], m.sp[:n], m.logdet[:n]), want, strict=True):
             assert np.array_equal(got, ref)
+
+
+def test_densities_and_responsibilities_equal_the_numpy_formulas():
+    """The compiled distances, log densities and responsibilities against their numpy forms;
+    the log densities of given distances (``log_density(x, d2)``) are the compiled ones."""
+    rng = np.random.default_rng(3)
+    m = Mixture(5, k_max=120, sigma0=0.08)
+    for t in range(300):
+        x = rng.random(5)
+        _, d2 = m.maybe_add(x)
+        m.update(x, m.responsibilities(x, m.log_density(x, d2)))
+        if t % 10:
+            continue
+        p = rng.random(5)
+        n = m.n
+        d2_ref = ((p - m.mu[:n]) ** 2 / m.var[:n]).sum(axis=1)
+        logd_ref = -0.5 * (d2_ref + m.logdet[:n] + 5 * math.log(2 * math.pi))
+        lw = logd_ref + np.log(m.sp[:n])
+        h_ref = np.exp(lw - lw.max()) / np.exp(lw - lw.max()).sum()
+        d2, logd = m.mahalanobis2(p), m.log_density(p)
+        assert np.allclose(d2, d2_ref, rtol=1e-12, atol=0)
+        assert np.allclose(logd, logd_ref, rtol=1e-12, atol=1e-12)
+        assert np.allclose(m.responsibilities(p), h_ref, rtol=1e-9, atol=1e-300)
+        assert math.isclose(m.responsibilities(p).sum(), 1.0, rel_tol=1e-12)
+        assert np.array_equal(m.log_density(p, d2.copy()), logd)
+    assert m.n > 20
 
 
 def _reference_log_belief(lr, x):

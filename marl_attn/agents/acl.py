@@ -457,7 +457,7 @@ class ACLAgent:
         for key, ctx in self.contexts.items():
             for k, v in ctx.mix.state().items():
                 arrays[f"c{key}_mix_{k}"] = v
-            arrays[f"c{key}_w"] = np.stack([c.w for c in ctx.q])
+            arrays[f"c{key}_w"] = ctx.w  # the options' weights, one row each
             arrays[f"c{key}_P"] = np.stack([c.P for c in ctx.q])
             arrays[f"c{key}_steps"] = np.array([c._steps for c in ctx.q])
         if self._records:

@@ -72,7 +72,12 @@ class KalmanCritic:
 
     def td(self, phi: np.ndarray, r: float, phi_next: np.ndarray | None) -> tuple[float, float]:
         """One TD step; returns (TD error, its variance S). ``phi_next`` None: episode end."""
-        if self.mode == "diagonal":
+        if len(phi) > self.n or (phi_next is not None and len(phi_next) > self.n):
+            raise ValueError(
+                f"a critic over {self.n} features got features of length {len(phi)}"
+                + ("" if phi_next is None else f" and next features of length {len(phi_next)}")
+            )
+        if self.mode == "diagonal":  # one compiled loop (it reads phi and phi_next unchecked)
             nxt = _NONE if phi_next is None or self.gamma == 0.0 else phi_next
             return kernels.diagonal_td(self.w, self.P, phi, nxt, self.gamma, self.q,
                                        self.r_var, float(r))  # fmt: skip
@@ -83,13 +88,9 @@ class KalmanCritic:
         return self._step(h, r)
 
     def regress(self, phi: np.ndarray, target: float) -> tuple[float, float]:
-        """One Kalman regression step of w . phi towards ``target``; returns (error, S)."""
-        if self.mode == "diagonal":
-            return kernels.diagonal_td(self.w, self.P, phi, _NONE, 0.0, self.q, self.r_var,
-                                       float(target))  # fmt: skip
-        h = np.zeros(self.n)
-        h[: len(phi)] = phi
-        return self._step(h, target)
+        """One Kalman regression step of w . phi towards ``target``; returns (error, S): the
+        TD step with no next features."""
+        return self.td(phi, target, None)
 
     def _step(self, h: np.ndarray, z: float) -> tuple[float, float]:
         """The full filter's step with the row h (the diagonal one is kernels.diagonal_td)."""
