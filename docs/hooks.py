@@ -3,9 +3,9 @@
 A page asks for generated text with an HTML comment on a line of its own:
 
 - ``<!-- marl-attn: scenario-reference -->``: every scenario field, one table per section
-  (:func:`marl_attn.docs_schema.markdown`, from the pydantic models);
+  (:func:`schema_tables.markdown`, from the pydantic models);
 - ``<!-- marl-attn: cli-reference -->``: every ``marl-attn`` subcommand's ``--help``
-  (from :func:`marl_attn.cli._parser`);
+  (from :func:`marl_attn.cli.main._parser`);
 - ``<!-- marl-attn: readme "SECTION" -->``: the body of README.md's ``## SECTION``;
 - ``<!-- marl-attn: readme-paragraph "SECTION" "START" -->``: the paragraph of that section
   that starts with START;
@@ -44,10 +44,11 @@ def on_page_markdown(markdown: str, page, config, files, **kwargs) -> str:
 
 
 def render(what: str, args: list[str]) -> str:
-    if str(ROOT) not in sys.path:  # MkDocs restores sys.path after loading this file
-        sys.path.insert(0, str(ROOT))
+    for where in (ROOT, ROOT / "docs" / "_scripts"):  # MkDocs restores sys.path after loading
+        if str(where) not in sys.path:
+            sys.path.insert(0, str(where))
     if what == "scenario-reference":
-        from marl_attn.docs_schema import markdown
+        from schema_tables import markdown
 
         return markdown(heading_level=2)
     if what == "cli-reference":
@@ -99,7 +100,7 @@ def _help_env():
 
 def cli_reference() -> str:
     """A table of the subcommands, then each one's ``--help``."""
-    from marl_attn.cli import _parser
+    from marl_attn.cli.main import _parser
 
     with _help_env():
         ap = _parser()

@@ -46,8 +46,8 @@ import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from marl_attn.fusion import N_LDES, product_of_beliefs
-from marl_attn.spaces import AGENTS
+from marl_attn.env.fusion import N_LDES, product_of_beliefs
+from marl_attn.env.spaces import AGENTS
 
 INVALID_ACTIONS = ("remap", "raise")
 

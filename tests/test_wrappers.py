@@ -11,8 +11,8 @@ from pinned import GIST_KW, START_KW
 
 import marl_attn
 from marl_attn.agents.factory import default_agents
-from marl_attn.episodes import run_episode
-from marl_attn.task import LDES
+from marl_attn.env.task import LDES
+from marl_attn.training.episodes import run_episode
 from marl_attn.wrappers import ModelAgent, SingleAgentEnv, allowed_acl_action
 
 STEPS = 20  # motor steps an episode at most: short episodes keep the tests fast

@@ -72,8 +72,8 @@ from marl_attn.agents.acl_context import Context
 from marl_attn.agents.acl_products import PRIOR_SCALINGS, LessonProducts, acl_key, label_power
 from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
-from marl_attn.fusion import N_LDES, N_MOTOR, product_of_beliefs
-from marl_attn.task import FAILURE_ENDS
+from marl_attn.env.fusion import N_LDES, N_MOTOR, product_of_beliefs
+from marl_attn.env.task import FAILURE_ENDS
 
 FORMAT = "marl_attn.acl/1"
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
@@ -214,7 +214,7 @@ class ACLAgent:
     def label_prior(self) -> np.ndarray | None:
         """The advisor's label frequencies seen so far (one pseudo-count each), or None with
         ``prior_power`` 0: the product of consulted beliefs is divided by this to the power
-        ``prior_power`` (:func:`marl_attn.fusion.product_of_beliefs`)."""
+        ``prior_power`` (:func:`marl_attn.env.fusion.product_of_beliefs`)."""
         if not self.config["prior_power"]:
             return None
         return self.label_counts / self.label_counts.sum()

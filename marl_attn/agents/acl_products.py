@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from marl_attn.fusion import FLOOR, N_LDES, N_MOTOR, prior_offset, product_of_logs
+from marl_attn.env.fusion import FLOOR, N_LDES, N_MOTOR, prior_offset, product_of_logs
 
 _BITS = 1 << np.arange(N_LDES)
 

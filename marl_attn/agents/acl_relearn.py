@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from marl_attn.fusion import N_LDES, N_MOTOR
+from marl_attn.env.fusion import N_LDES, N_MOTOR
 
 
 def relearn(acl) -> int:

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 from marl_attn.agents.acl import ACLAgent
 from marl_attn.agents.lde import LDEAgent
+from marl_attn.env.spaces import AGENTS, observation_space
 
 LDE_DIMS = {"lde_ir": 8}
 
 
 def default_agents(scenario, seed: int = 0, agents=None) -> dict:
     """{agent id: agent} for the given ids (default: all nine), seeded ``seed + index``."""
-    from marl_attn.spaces import AGENTS, observation_space
-
     ids = list(AGENTS if agents is None else agents)
     lrn = scenario.learner
     out = {}

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from marl_attn.agents.learner import BayesianPartitionLearner
-from marl_attn.fusion import product_of_beliefs
+from marl_attn.env.fusion import product_of_beliefs
 
 N_MOTOR = 5
 ENSEMBLE_BOOST = 1.0  # the share of a lesson that is product-aware, unless the scenario says

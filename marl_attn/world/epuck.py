@@ -1,4 +1,5 @@
-"""The E-puck: its body in PyBullet and its two ways of moving.
+"""The E-puck: its dimensions and motor actions (the one home of the robot's constants), its
+body in PyBullet and its two ways of moving.
 
 Numbers from reference/epuck.md (Webots ``E-puck.proto``): body cylinder r = 0.037 m,
 h = 0.045 m; skid box 0.05 x 0.04 x 0.01 m; wheels r = 0.020 m, 0.005 m thick, 0.052 m apart,
@@ -7,7 +8,8 @@ hinged at z = 0.02 m; mass 0.15 kg with the centre of mass 0.015 m above the gro
 The PyBullet base frame sits at the centre of mass, so a ground pose (x, y, yaw) is the base
 position less ``COM_HEIGHT`` in z. ``kinematic`` drive integrates the differential-drive
 kinematics exactly over a control period and sets the pose; ``dynamic`` drive runs the wheel
-joints under velocity control at the physics step.
+joints under velocity control at the physics step. The module does not import PyBullet: the
+body is built through the client it is given, so the scenario checks can use the constants.
 """
 
 from __future__ import annotations
@@ -15,19 +17,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import pybullet as p
-
 BODY_RADIUS = 0.037  # [m]
 BODY_HEIGHT = 0.045  # [m]
 BODY_Z = 0.025  # [m] centre of the body cylinder above the ground
 WHEEL_RADIUS = 0.020  # [m]
 WHEEL_WIDTH = 0.005  # [m]
 AXLE = 0.052  # [m] between the wheel centres
+MAX_WHEEL_SPEED = 6.28  # [rad/s] e-puck v1
 WHEEL_Z = 0.020  # [m] hinge height
 MASS = 0.15  # [kg] whole robot
 WHEEL_MASS = 0.005  # [kg] each
 COM_HEIGHT = 0.015  # [m]
 MOTOR_FORCE = 0.05  # [N m] wheel motor limit in dynamic drive
+
+# The motor actions, in the paper's key order (up arrow, left, right, m, s); their wheel speeds
+# are scenario fields (``robot.motor_actions``).
+MOTOR_ACTIONS = ("fast", "left", "right", "medium", "slow")
 
 GREY = (0.55, 0.55, 0.6, 1.0)
 DARK = (0.1, 0.1, 0.1, 1.0)
@@ -72,14 +77,14 @@ def create_epuck(client, pose: Pose, rgba=GREY) -> int:
     """
     zc = -COM_HEIGHT  # ground level in the base frame
     base_col = client.createCollisionShapeArray(
-        shapeTypes=[p.GEOM_CYLINDER, p.GEOM_BOX],
+        shapeTypes=[client.GEOM_CYLINDER, client.GEOM_BOX],
         radii=[BODY_RADIUS, 0.0],
         lengths=[BODY_HEIGHT, 0.0],
         halfExtents=[[0, 0, 0], [0.025, 0.02, 0.005]],
         collisionFramePositions=[[0, 0, zc + BODY_Z], [0, 0, zc + 0.0051]],
     )
     base_vis = client.createVisualShape(
-        p.GEOM_CYLINDER,
+        client.GEOM_CYLINDER,
         radius=BODY_RADIUS,
         length=BODY_HEIGHT,
         rgbaColor=rgba,
@@ -87,13 +92,13 @@ def create_epuck(client, pose: Pose, rgba=GREY) -> int:
     )
     wheel_orn = client.getQuaternionFromEuler([math.pi / 2, 0, 0])
     wheel_col = client.createCollisionShape(
-        p.GEOM_CYLINDER,
+        client.GEOM_CYLINDER,
         radius=WHEEL_RADIUS,
         height=WHEEL_WIDTH,
         collisionFrameOrientation=wheel_orn,
     )
     wheel_vis = client.createVisualShape(
-        p.GEOM_CYLINDER,
+        client.GEOM_CYLINDER,
         radius=WHEEL_RADIUS,
         length=WHEEL_WIDTH,
         rgbaColor=DARK,
@@ -114,14 +119,16 @@ def create_epuck(client, pose: Pose, rgba=GREY) -> int:
         linkInertialFramePositions=[[0, 0, 0], [0, 0, 0]],
         linkInertialFrameOrientations=[[0, 0, 0, 1], [0, 0, 0, 1]],
         linkParentIndices=[0, 0],
-        linkJointTypes=[p.JOINT_REVOLUTE, p.JOINT_REVOLUTE],
+        linkJointTypes=[client.JOINT_REVOLUTE, client.JOINT_REVOLUTE],
         linkJointAxis=[[0, 1, 0], [0, 1, 0]],
     )
     # The skid slides; the wheels grip.
     client.changeDynamics(body, -1, lateralFriction=0.0, rollingFriction=0.0, spinningFriction=0.0)
     for link in (0, 1):
         client.changeDynamics(body, link, lateralFriction=1.0, rollingFriction=0.0)
-        client.setJointMotorControl2(body, link, p.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0)
+        client.setJointMotorControl2(
+            body, link, client.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0
+        )
     return body
 
 
@@ -150,7 +157,7 @@ def drive_wheels(client, body: int, wheels: tuple[float, float]) -> None:
     client.setJointMotorControlArray(
         body,
         [0, 1],
-        p.VELOCITY_CONTROL,
+        client.VELOCITY_CONTROL,
         targetVelocities=[wl, wr],
         forces=[MOTOR_FORCE, MOTOR_FORCE],
     )
