@@ -110,7 +110,7 @@ def test_scripted_advisor_parameters_are_checked_and_documented():
             ScriptedAdvisor.for_world(w, horizon=0)
         a = ScriptedAdvisor.for_world(w, horizon=1)
         assert 0 <= a(w.truth, w.sensing) <= 4
-    source = (REPO / "marl_attn" / "advisors.py").read_text()
+    source = (REPO / "marl_attn" / "advisors" / "scripted.py").read_text()
     for name in DrivingParams.__dataclass_fields__:
         line = next(ln for ln in source.splitlines() if ln.strip().startswith(f"{name}:"))
         assert "# [" in line, f"DrivingParams.{name} has no unit: {line.strip()}"
