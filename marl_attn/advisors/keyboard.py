@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import pybullet as p
+from marl_attn.world.bullet import pybullet as p
 
 FAST, LEFT, RIGHT, MEDIUM, SLOW = range(5)  # the motor actions, in the paper's order
 

@@ -11,9 +11,12 @@ def drive_gif(env, agents: dict, path, seed: int, max_motor_steps: int = 300,
     """Drive phase 3 greedily (no learning) and write every ``every``-th motor step's frame.
 
     ``env`` must have been made with ``render_mode="rgb_array"``; frames are shrunk by
-    ``scale``. The file is written atomically.
+    ``scale`` with a Lanczos filter, their caption written at the GIF's size. The file is
+    written atomically.
     """
     from PIL import Image
+
+    from marl_attn.env.render import render_frame
 
     path = Path(path)
     acl = agents["acl"]
@@ -31,8 +34,7 @@ def drive_gif(env, agents: dict, path, seed: int, max_motor_steps: int = 300,
             info = next(iter(prev.values()))
             if info["motor_step"]:
                 if motor % every == 0:
-                    frame = env.render()
-                    frames.append(Image.fromarray(frame[::scale, ::scale]))
+                    frames.append(Image.fromarray(render_frame(env, env.world, scale)))
                 motor += 1
     finally:
         if greedy is not None:

@@ -16,6 +16,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+from marl_attn import __version__
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -23,6 +26,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="marl-attn",
         description="Concurrent learning of task and attention control on an E-puck road.",
     )
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -59,7 +63,7 @@ def _parser() -> argparse.ArgumentParser:
         help="re-evaluate a run's checkpoint and rewrite its report",
         description="Example: marl-attn evaluate runs/paper-20261213-120000 --episodes 5",
     )
-    e.add_argument("run_dir")
+    e.add_argument("run_dir", help="a run directory written by marl-attn train")
     e.add_argument("--episodes", type=int, default=None, help="greedy episodes per policy")
 
     pl = sub.add_parser(
@@ -67,10 +71,10 @@ def _parser() -> argparse.ArgumentParser:
         help="redraw a run's figures and report from its files",
         description="Example: marl-attn plot runs/paper-20261213-120000",
     )
-    pl.add_argument("run_dir")
+    pl.add_argument("run_dir", help="a run directory written by marl-attn train")
 
     v = sub.add_parser("validate", help="check scenario files; print ok or one line a problem")
-    v.add_argument("files", nargs="+", metavar="FILE")
+    v.add_argument("files", nargs="+", metavar="FILE", help="scenario YAML files")
 
     s = sub.add_parser("snapshot", help="draw the road, the robot and its camera view")
     s.add_argument("scenario", nargs="?", default="paper", help="bundled name or YAML path")
@@ -130,8 +134,10 @@ def _parser() -> argparse.ArgumentParser:
         "--label", action="append", default=[], metavar="NAME",
         help="name the variants in order (one per variant; default: the parameter values)",
     )  # fmt: skip
-    c.add_argument("--x", default="acl_consultations_per_motor_step", choices=list(HEADLINE))
-    c.add_argument("--y", default="acl_collisions_per_episode", choices=list(HEADLINE))
+    c.add_argument("--x", default="acl_consultations_per_motor_step", choices=list(HEADLINE),
+                   help="headline number on the x axis (default: ACL consultations)")  # fmt: skip
+    c.add_argument("--y", default="acl_collisions_per_episode", choices=list(HEADLINE),
+                   help="headline number on the y axis (default: ACL collisions)")  # fmt: skip
     c.add_argument("--bar", default=None, metavar="X,Y", help="draw a target's lines, e.g. 2.5,0.1")
     return ap
 
@@ -239,6 +245,17 @@ def _teleop(args) -> int:
     return 0
 
 
+def _check_run_dir(run_dir: str, checkpoint: bool) -> None:
+    """One line if ``run_dir`` is not a run that ``evaluate`` (``checkpoint``) or ``plot`` reads."""
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise ValueError(f"{run_dir}: no such directory; give a run directory of marl-attn train")
+    for need in ["scenario.json", "metrics.jsonl"] + (["checkpoint"] if checkpoint else []):
+        if not (path / need).exists():
+            raise ValueError(f"{run_dir} is not a marl_attn run (no {need}); give a run "
+                             "directory written by marl-attn train")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from marl_attn.scenario import ScenarioError
@@ -301,6 +318,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command in ("evaluate", "plot"):
             from marl_attn.training.run_files import evaluate_run, plot_run
 
+            _check_run_dir(args.run_dir, checkpoint=args.command == "evaluate")
             if args.command == "evaluate":
                 path = evaluate_run(args.run_dir, episodes=args.episodes)
             else:

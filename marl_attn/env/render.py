@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pybullet as p
 
+from marl_attn.world.bullet import pybullet as p
 from marl_attn.world.palette import colour_of
 
 WIDTH, HEIGHT = 480, 360  # [px] of an rgb_array frame
@@ -62,12 +62,16 @@ def camera_inset(classes: np.ndarray, region_id: np.ndarray, consulted=()) -> np
     return img.astype(np.uint8)
 
 
-def render_frame(env, world) -> np.ndarray:
-    """The env's rgb_array frame: chase view, camera inset, executed action and situation."""
-    frame = chase_frame(world)
-    info = env.last_info or {}
+def render_frame(env, world, scale: int = 1) -> np.ndarray:
+    """The env's rgb_array frame: chase view, camera inset, executed action and situation.
+
+    ``scale`` > 1 shrinks the picture by that factor (Pillow's Lanczos filter) and writes the
+    caption at the small size, so that it stays readable (the GIF of a run uses 2).
+    """
     from marl_attn.env.task import LDES
 
+    frame = chase_frame(world)
+    info = env.last_info or {}
     # The decision this frame shows: the consultations so far, or those of the motor action.
     names = info.get("consulted", [])
     consulted = [REGION_OF_LDE[LDES.index(n)] for n in names if LDES.index(n) in REGION_OF_LDE]
@@ -80,11 +84,13 @@ def render_frame(env, world) -> np.ndarray:
     ]
     if env.phase == 3:
         lines.append(f"consulted: {', '.join(info.get('consulted', [])) or '-'}")
+    if scale > 1:
+        return _write_small(frame, lines, scale)
     return _write(frame, lines)
 
 
 def _write(frame: np.ndarray, lines: list[str]) -> np.ndarray:
-    """Text in the lower left corner (Pillow's default font)."""
+    """Text in the lower left corner (Pillow's default bitmap font)."""
     from PIL import Image, ImageDraw
 
     img = Image.fromarray(frame)
@@ -94,6 +100,27 @@ def _write(frame: np.ndarray, lines: list[str]) -> np.ndarray:
     for line in lines:
         draw.text((8, y), line, fill=(255, 255, 255))
         y += 14
+    return np.asarray(img, dtype=np.uint8).copy()
+
+
+CAPTION_PX = 10  # [px] height of the caption's letters in a shrunk frame
+
+
+def _write_small(frame: np.ndarray, lines: list[str], scale: int) -> np.ndarray:
+    """The frame shrunk by ``scale`` (Lanczos), the caption drawn at that size."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(frame)
+    img = img.resize((img.width // scale, img.height // scale), Image.Resampling.LANCZOS)
+    draw = ImageDraw.Draw(img)
+    font = ImageFont.load_default(size=CAPTION_PX)
+    step = CAPTION_PX + 2
+    y = img.height - step * len(lines) - 3
+    width = max(draw.textlength(line, font=font) for line in lines)
+    draw.rectangle([1, y - 2, min(img.width - 2, 6 + width), img.height - 2], fill=(0, 0, 0))
+    for line in lines:
+        draw.text((4, y), line, fill=(255, 255, 255), font=font)
+        y += step
     return np.asarray(img, dtype=np.uint8).copy()
 
 

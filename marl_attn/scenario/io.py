@@ -14,8 +14,8 @@ A problem that comes from an override says ``override:`` where a file says ``FIL
 Problems of the file itself (missing, unreadable, bad YAML, empty) say ``FILE:`` or
 ``FILE:LINE:`` and what to do.
 
-Run ``python -m marl_attn.scenario.io FILE...`` to validate files, or
-``python -m marl_attn.scenario.io --schema scenarios/schema.json`` to regenerate the JSON
+Run ``python -m marl_attn.scenario FILE...`` to validate files, or
+``python -m marl_attn.scenario --schema scenarios/schema.json`` to regenerate the JSON
 Schema of the scenario files.
 """
 
@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -386,9 +385,9 @@ def _geometric_problems(scenario: Scenario) -> list[Problem]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m marl_attn.scenario.io [--schema PATH] [FILE ...]``."""
+    """``python -m marl_attn.scenario [--schema PATH] [FILE ...]``."""
     parser = argparse.ArgumentParser(
-        prog="python -m marl_attn.scenario.io", description="Validate scenario files."
+        prog="python -m marl_attn.scenario", description="Validate scenario files."
     )
     parser.add_argument("files", nargs="*", help="scenario .yaml files or bundled names")
     parser.add_argument("--schema", metavar="PATH", help="write the JSON Schema to PATH")
@@ -400,6 +399,3 @@ def main(argv: list[str] | None = None) -> int:
             return 0
     return validate_files(args.files)
 
-
-if __name__ == "__main__":
-    sys.exit(main())

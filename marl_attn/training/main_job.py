@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import nullcontext
 from datetime import datetime
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from marl_attn.advisors.excursions import Excursions
 from marl_attn.agents.acl import CALIBRATION_FAILURE_HORIZON, CALIBRATION_Q
 from marl_attn.agents.lde import ENSEMBLE_BOOST
 from marl_attn.scenario.recipe import lde_kind
+from marl_attn.training.progress import phase_progress
 
 PHASE_NAMES = {1: "phase 1 (advisor drives)", 2: "phase 2 (fusion drives)", 3: "phase 3 (ACL)"}
 
@@ -215,32 +217,6 @@ def _demo_departure(runner) -> list[str]:
             "scripted advisor"]  # fmt: skip
 
 
-def _progress():
-    try:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-    except ImportError:  # pragma: no cover
-        return None, None
-    prog = Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} episodes"),
-        TextColumn("{task.fields[info]}"),
-        TimeElapsedColumn(),
-    )
-    tasks: dict[int, int] = {}
-
-    def update(phase, episode, total, stats):
-        if phase not in tasks:
-            tasks[phase] = prog.add_task(PHASE_NAMES[phase], total=total, info="")
-        ps = stats.per_step()
-        info = f"motor reward/step {ps['motor_reward_per_step']:.3f}"
-        if phase == 3:
-            info += f", consultations/step {ps['consultations_per_motor_step']:.2f}"
-        prog.update(tasks[phase], completed=episode, total=total, info=info)
-
-    return prog, update
-
-
 def _gif(runner, run_dir: Path, seed: int, quick: bool) -> str:
     """The trained ACL driving (greedy), as ``acl_drive.gif``; returns the file name."""
     from marl_attn.analysis.movie import drive_gif
@@ -287,14 +263,11 @@ def train(
 
     sc = load_scenario(scenario, **(overrides or {}))
     run_dir = Path(out) if out is not None else default_run_dir(sc.name)
-    prog, update = _progress() if progress else (None, None)
+    shown, update = phase_progress(PHASE_NAMES) if progress else (nullcontext(), None)
     runner = Runner(sc, run_dir, seed=seed, agents=agents, quick=quick, progress=update,
                     demo=demo)  # fmt: skip
     t0 = time.perf_counter()
-    if prog is not None:
-        with prog:
-            state = runner.run(resume=resume, pause_at=pause_at)
-    else:
+    with shown:
         state = runner.run(resume=resume, pause_at=pause_at)
     train_s = time.perf_counter() - t0
     if not state["done"]:

@@ -115,11 +115,10 @@ def record(scenario="paper", path="demo.npz", episodes: int = 1, seed: int = 0,
         raise TeleopError(f"noise must lie in [0, 1], got {noise}")
     if gui:
         check_display()  # before pybullet is imported: its banner would precede the error
-    import pybullet as p
-
     from marl_attn.advisors.demos import load_demo, record_demo
     from marl_attn.advisors.keyboard import KeyboardAdvisor
     from marl_attn.env.road_env import RoadParallelEnv
+    from marl_attn.world.bullet import pybullet as p
 
     driver = _paced(advisor or KeyboardAdvisor(), speed)
     env = RoadParallelEnv(scenario, phase=1, render_mode="human" if gui else None, advisor=driver)
@@ -165,12 +164,11 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     RunLock(run_dir).acquire().release()  # refuse a live writer before opening a window
     if gui:
         check_display()
-    import pybullet as p
-
     from marl_attn.advisors.correctors import KeyboardCorrector
     from marl_attn.advisors.recordings import CorrectionRecorder
     from marl_attn.training.run_files import run_scenario
     from marl_attn.training.runner import Runner, episode_seed, read_metrics
+    from marl_attn.world.bullet import pybullet as p
 
     name = f"corrections-phase{state['phase']}-episode{state['episode']}.npz"
     record = Path(record) if record else run_dir / name

@@ -21,8 +21,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
+from marl_attn.world.bullet import pybullet as p
 from marl_attn.world.palette import N_CLASSES, OBSTACLE, SKY, STATE_CLASSES, classify_rgb
 from marl_attn.world.track import Track
 

@@ -16,8 +16,8 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
+from marl_attn.world.bullet import pybullet as p
 from marl_attn.world.epuck import BODY_HEIGHT, BODY_RADIUS, BODY_Z
 from marl_attn.world.palette import COLOURS, OBSTACLE
 from marl_attn.world.track import Track

@@ -12,10 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pybullet as p
-from pybullet_utils import bullet_client
 
-from marl_attn.world import epuck, scene
+from marl_attn.world import bullet, epuck, scene
+from marl_attn.world.bullet import pybullet as p
 from marl_attn.world.camera import AnalyticRenderer, CameraModel, PyBulletRenderer
 from marl_attn.world.ir import MAX_RAW, RANGE, SENSOR_REACH, IRSensors
 from marl_attn.world.obstacles import from_scenario
@@ -46,7 +45,7 @@ class World:
         self.actions = scenario.robot.motor_actions.as_list()
         self.dt = scenario.physics.control_period
         self.dynamic = scenario.physics.drive == "dynamic"
-        self.client = bullet_client.BulletClient(connection_mode=p.GUI if gui else p.DIRECT)
+        self.client = bullet.connect(gui)
         self._open = True
         c = self.client
         if gui:

@@ -147,7 +147,7 @@ def test_parallel_api(phase, scenario):
 
 @pytest.mark.parametrize("phase", [1, 2, 3])
 def test_aec_api(phase):
-    env = marl_attn.env("paper", phase=phase, **LONG)
+    env = marl_attn.env.env("paper", phase=phase, **LONG)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         api_test(env, num_cycles=500)
@@ -161,7 +161,7 @@ def test_render_test_rgb_array(phase):
     built = []
 
     def env_fn(render_mode=None):
-        env = marl_attn.env("paper", phase=phase, render_mode=render_mode, **LONG)
+        env = marl_attn.env.env("paper", phase=phase, render_mode=render_mode, **LONG)
         if render_mode == "human":
             # render_test reads the render modes from this env only: test rgb_array here and
             # the GUI under Xvfb (test_human_render_under_xvfb).

@@ -468,10 +468,10 @@ def test_models_are_frozen():
 
 # -- the JSON Schema ---------------------------------------------------------------------
 def test_the_committed_schema_is_up_to_date():
-    assert SCHEMA.is_file(), "regenerate: python -m marl_attn.scenario.io --schema " + str(SCHEMA)
+    assert SCHEMA.is_file(), "regenerate: python -m marl_attn.scenario --schema " + str(SCHEMA)
     assert SCHEMA.read_text(encoding="utf-8") == schema_text(), (
         "scenarios/schema.json is out of date with the models in marl_attn/scenario/models.py; "
-        "regenerate it with: python -m marl_attn.scenario.io --schema scenarios/schema.json"
+        "regenerate it with: python -m marl_attn.scenario --schema scenarios/schema.json"
     )
     schema = json.loads(SCHEMA.read_text(encoding="utf-8"))
     assert schema["additionalProperties"] is False
