@@ -26,6 +26,7 @@ nav:
   - Home: index.md
   - The idea: idea.md
   - Installation: install.md
+  - User guide: guide.md
   - Tutorials:
       - tutorials/index.md
       - 1. Quickstart: tutorials/quickstart.md
@@ -43,6 +44,7 @@ nav:
       - The paper's numbers: results.md
       - Performance: performance.md
   - Docs that run: contributing.md
+  - Changelog: changelog.md
 
 hooks:
   - docs/hooks.py
@@ -54,7 +56,7 @@ exclude_docs: |
 watch:
   - marl_attn
   - scenarios
-  - README.md
+  - CHANGELOG.md
 
 validation:
   omitted_files: warn
@@ -93,9 +95,14 @@ markdown_extensions:
   - pymdownx.highlight:
       anchor_linenums: true
   - pymdownx.inlinehilite
+  - pymdownx.snippets:
+      # --8<-- "PATH" includes a repository file (paths from the repository's root);
+      # a missing file fails the build
+      base_path: [.]
+      check_paths: true
   - pymdownx.superfences:
       # "python skip-test" and the like: the words after the language are for
-      # tests/test_docs.py (see docs/contributing.md), the page shows the code
+      # tests/docs/test_docs.py (see docs/contributing.md), the page shows the code
       relaxed_headers: true
       custom_fences:
         - name: mermaid

@@ -5,13 +5,10 @@ A page asks for generated text with an HTML comment on a line of its own:
 - ``<!-- marl-attn: scenario-reference -->``: every scenario field, one table per section
   (:func:`schema_tables.markdown`, from the pydantic models);
 - ``<!-- marl-attn: cli-reference -->``: every ``marl-attn`` subcommand's ``--help``
-  (from :func:`marl_attn.cli.main._parser`);
-- ``<!-- marl-attn: readme "SECTION" -->``: the body of README.md's ``## SECTION``;
-- ``<!-- marl-attn: readme-paragraph "SECTION" "START" -->``: the paragraph of that section
-  that starts with START;
-- ``<!-- marl-attn: file PATH -->``: a repository file as a code block.
+  (from :func:`marl_attn.cli.main._parser`).
 
-A marker that cannot be filled (a README section renamed, a file moved) fails the build.
+A marker that cannot be filled fails the build. Repository files that a page shows as they
+are (a bundled scenario, the changelog) are included by ``pymdownx.snippets`` instead.
 """
 
 from __future__ import annotations
@@ -53,34 +50,7 @@ def render(what: str, args: list[str]) -> str:
         return markdown(heading_level=2)
     if what == "cli-reference":
         return cli_reference()
-    if what == "readme":
-        (section,) = args
-        return readme_section(section)
-    if what == "readme-paragraph":
-        section, start = args
-        paras = re.split(r"\n\s*\n", readme_section(section))
-        hits = [p for p in paras if p.lstrip().startswith(start)]
-        if not hits:
-            raise KeyError(f"README section {section!r} has no paragraph starting {start!r}")
-        return hits[0].strip()
-    if what == "file":
-        (path,) = args
-        text = (ROOT / path).read_text(encoding="utf-8")
-        lang = {".yaml": "yaml", ".yml": "yaml", ".py": "python", ".json": "json"}.get(
-            Path(path).suffix, "text"
-        )
-        return f'```{lang} title="{path}"\n{text.rstrip()}\n```'
     raise KeyError(f"unknown marker {what!r}")
-
-
-def readme_section(title: str) -> str:
-    """The text under README.md's ``## title``, up to the next heading of that level."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    m = re.search(rf"^## {re.escape(title)}[ \t]*\n(?P<body>.*?)(?=^## |\Z)", text, re.M | re.S)
-    if m is None:
-        found = re.findall(r"^## (.+)$", text, re.M)
-        raise KeyError(f"README.md has no section {title!r} (it has {found})")
-    return m.group("body").strip()
 
 
 @contextmanager

@@ -1,8 +1,9 @@
 """The docs run: every tutorial's code blocks in order, every YAML snippet, the site's build.
 
-Tutorial pages are the ``docs/tutorials/*.md`` files. Their fenced blocks run in order, each
-page in a fresh temporary working directory and a process of its own (pages run side by
-side, ``MARL_ATTN_DOCS_JOBS`` at a time, default: the number of CPUs, at least 2):
+The pages that run are the ``docs/tutorials/*.md`` files, ``docs/guide.md`` and ``README.md``.
+Their fenced blocks run in order, each page in a fresh temporary working directory and a
+process of its own (pages run side by side, ``MARL_ATTN_DOCS_JOBS`` at a time, default: the
+number of CPUs, at least 2):
 
 - ```` ```python ````: executed in one namespace shared by the page's Python blocks;
 - ```` ```bash ```` (or ``sh``, ``shell``): a script run by ``bash -e`` in the same
@@ -15,14 +16,15 @@ side, ``MARL_ATTN_DOCS_JOBS`` at a time, default: the number of CPUs, at least 2
   commands of the full schedules, which take minutes;
 - other blocks (``text``, ``mermaid`` ...) are shown, not run.
 
-A failure names the page, the block's number and its line. Besides the tutorials: every
-Python and bash block of any page must parse, every ```` ```yaml ```` block must be a valid
-scenario (loaded from a file: a whole one, with ``track``, as written; a fragment laid over
-the ``paper`` scenario), every example of the scenario reference must load, and
-``mkdocs build --strict`` must pass (skipped when mkdocs is not installed, unless the
-environment variable ``CI`` is set).
+A line ``--8<-- "PATH"`` inside a block (``pymdownx.snippets``) stands for the repository
+file PATH, as on the built site. A failure names the page, the block's number and its line.
+Besides the pages that run: every Python and bash block of any page must parse, every
+```` ```yaml ```` block must be a valid scenario (loaded from a file: a whole one, with
+``track``, as written; a fragment laid over the ``paper`` scenario), every example of the
+scenario reference must load, and ``mkdocs build --strict`` must pass (skipped when mkdocs is
+not installed, unless the environment variable ``CI`` is set).
 
-Run one page by hand: ``python tests/test_docs.py docs/tutorials/quickstart.md [DIR]``.
+Run one page by hand: ``python tests/docs/test_docs.py docs/tutorials/quickstart.md [DIR]``.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 TUTORIALS = sorted((DOCS / "tutorials").glob("*.md"))
+RUNS = [*TUTORIALS, DOCS / "guide.md", ROOT / "README.md"]  # the pages whose blocks run
 PAGE_TIMEOUT = 900  # [s] a tutorial page at most
 SKIP = "skip-test"
 BASH = ("bash", "sh", "shell")
@@ -56,6 +59,7 @@ FENCE = re.compile(
     r"(?P<body>.*?)^(?P=indent)(?P=fence)[ \t]*$",
     re.M | re.S,
 )
+SNIPPET = re.compile(r'^[ \t]*--8<--[ \t]+"(?P<path>[^"]+)"[ \t]*$', re.M)
 
 
 @dataclass
@@ -87,6 +91,7 @@ def blocks(path: Path) -> list[Block]:
         words = tuple(w.lstrip(".") for w in re.sub(r'\w+="[^"]*"', " ", info).split())
         indent = len(m.group("indent"))
         body = "".join(line[indent:] for line in m.group("body").splitlines(keepends=True))
+        body = SNIPPET.sub(lambda s: (ROOT / s.group("path")).read_text().rstrip("\n"), body)
         out.append(
             Block(
                 page=str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path),
@@ -102,7 +107,7 @@ def blocks(path: Path) -> list[Block]:
 
 
 def all_pages() -> list[Path]:
-    return sorted(DOCS.rglob("*.md"))
+    return [*sorted(DOCS.rglob("*.md")), ROOT / "README.md"]
 
 
 # -- running a page --------------------------------------------------------------------------
@@ -196,7 +201,7 @@ def _run_page_process(page: Path, workdir: Path) -> PageRun:
 
 
 def _page_id(page: Path) -> str:
-    return str(page.relative_to(DOCS))
+    return str(page.relative_to(ROOT))
 
 
 def _runs_code(page: Path) -> bool:
@@ -221,16 +226,16 @@ def page_runs(request, tmp_path_factory):
     base = tmp_path_factory.mktemp("tutorials")
     pool = ThreadPoolExecutor(max_workers=max(1, jobs))
     futures = {}
-    for page in sorted(TUTORIALS, key=_cost):
+    for page in sorted(RUNS, key=_cost):
         pid = _page_id(page)
         if pid in wanted and _runs_code(page):
-            workdir = base / page.stem
+            workdir = base / pid.replace("/", "-").removesuffix(".md")
             futures[pid] = pool.submit(_run_page_process, page, workdir)
     yield futures
     pool.shutdown(wait=True, cancel_futures=True)
 
 
-@pytest.mark.parametrize("page", [_page_id(p) for p in TUTORIALS])
+@pytest.mark.parametrize("page", [_page_id(p) for p in RUNS])
 def test_tutorial_runs(page, page_runs):
     if page not in page_runs:
         return  # a page without code to run (the tutorials' index)
@@ -241,7 +246,7 @@ def test_tutorial_runs(page, page_runs):
         why = f"{run.result['where']} failed:\n{run.result['error']}"
     else:
         why = (
-            f"docs/{page}: the page's process ended with code {run.returncode} after "
+            f"{page}: the page's process ended with code {run.returncode} after "
             f"{run.seconds:.0f} s (-1: timed out after {PAGE_TIMEOUT} s)"
         )
     pytest.fail(f"{why}\n--- output (last 4000 characters) ---\n{run.log[-4000:]}", False)
