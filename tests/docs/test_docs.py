@@ -297,7 +297,7 @@ def test_yaml_snippet_is_a_valid_scenario(block, tmp_path):
 
     data = yaml.safe_load(block.code)
     assert isinstance(data, dict), f"{block.where}: not a mapping"
-    path = tmp_path / (block.title or "snippet.yaml")
+    path = tmp_path / Path(block.title or "snippet.yaml").name
     if "track" in data:  # a whole scenario, as written
         path.write_text(block.code)
     else:  # a fragment: laid over the paper's scenario
