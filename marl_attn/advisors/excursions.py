@@ -15,8 +15,8 @@ injection for imitation learning with a longer correlation time (compare DART, L
 ``near_robot_probability`` (None: ``probability``) is the start probability instead while
 another robot lies within ``near_robot_gap`` metres (body to body) to the left, ahead or to the
 right: more excursions where the collisions come. On the paper's road phase 1 drives that
-near a robot at about a fifth of its motor steps (gap 0.5 m); measured in issue 5 at 0.1, the
-option is not the recipe (README, "more excursions near the robots").
+near a robot at about a fifth of its motor steps (gap 0.5 m); measured at 0.1, the option is
+not the recipe (docs/results.md, "more excursions near the robots").
 """
 
 from __future__ import annotations

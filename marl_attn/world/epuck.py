@@ -1,7 +1,7 @@
 """The E-puck: its dimensions and motor actions (the one home of the robot's constants), its
 body in PyBullet and its two ways of moving.
 
-Numbers from reference/epuck.md (Webots ``E-puck.proto``): body cylinder r = 0.037 m,
+Numbers from the E-puck's Webots model (``E-puck.proto``): body cylinder r = 0.037 m,
 h = 0.045 m; skid box 0.05 x 0.04 x 0.01 m; wheels r = 0.020 m, 0.005 m thick, 0.052 m apart,
 hinged at z = 0.02 m; mass 0.15 kg with the centre of mass 0.015 m above the ground.
 
