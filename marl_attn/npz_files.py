@@ -1,4 +1,5 @@
-"""``.npz`` files of recordings (demos, corrections): atomic writes and checked reads."""
+"""``.npz`` files (agent files, demos, corrections): atomic writes and checked reads, and
+:class:`RunFileError`, the one-line error of a file a user can break."""
 
 from __future__ import annotations
 
@@ -10,6 +11,11 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+
+
+class RunFileError(ValueError):
+    """A file of a run (an agent file, ``state.json``, ``metrics.jsonl``, a checkpoint) that
+    cannot be used: one line naming the file, what is wrong with it and what to do."""
 
 
 def write_npz_atomic(path, arrays: dict[str, np.ndarray], compress: bool = True) -> Path:

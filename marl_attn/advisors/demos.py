@@ -25,7 +25,6 @@ one more than its steps: the reset's, then one after every step; ``meta`` also n
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +33,8 @@ import numpy as np
 
 from marl_attn.advisors.excursions import Excursions
 from marl_attn.npz_files import check_format, meta_of, read_npz, write_npz_atomic
+from marl_attn.scenario.base import differences as _differences
+from marl_attn.scenario.base import scenario_hash
 from marl_attn.scenario.recipe import Excursions as Settings
 
 FORMAT = "marl_attn.demo"
@@ -50,12 +51,6 @@ NOT_DRIVING = ("episode", "learner", "phases")
 
 class DemoError(ValueError):
     """A demo file that cannot be used (one line naming the file and what is wrong)."""
-
-
-def scenario_hash(scenario) -> str:
-    """SHA-256 of a scenario's full ``model_dump`` as canonical JSON (hex)."""
-    text = json.dumps(scenario.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def recording_meta(fmt: str, version: int, scenario) -> dict:
@@ -385,15 +380,3 @@ def check_recorded_scenario(path, meta: dict, scenario, ignore=(), error=DemoErr
         f"(hash {meta['scenario_hash'][:12]}), but the env runs {scenario.name!r} "
         f"(hash {scenario_hash(scenario)[:12]}); they differ in {', '.join(differ)}"
     )
-
-
-def _differences(a, b, where: str = "", limit: int = 6) -> list[str]:
-    """Dotted paths where two model dumps differ (at most ``limit``)."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for k in sorted(set(a) | set(b)):
-            out += _differences(a.get(k), b.get(k), f"{where}.{k}" if where else k, limit)
-            if len(out) >= limit:
-                return out[:limit]
-        return out
-    return [] if a == b else [where or "(the whole scenario)"]

@@ -70,12 +70,14 @@ import numpy as np
 from marl_attn.agents import acl_relearn
 from marl_attn.agents.acl_context import Context
 from marl_attn.agents.acl_products import PRIOR_SCALINGS, LessonProducts, acl_key, label_power
-from marl_attn.agents.files import open_agent_file, save_agent_file
+from marl_attn.agents.files import damaged, read_agent_file, save_agent_file
 from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
 from marl_attn.env.fusion import N_LDES, N_MOTOR, product_of_beliefs
 from marl_attn.env.task import FAILURE_ENDS
 
-FORMAT = "marl_attn.acl/1"
+FORMAT = "marl_attn.acl"
+VERSION = 2  # 2: the file records its agent, kind and input size
+INPUT_SIZE = N_LDES * N_MOTOR  # the beliefs it reads
 CALIBRATION_Q = 1e-6  # the option values' process noise once calibrate() is called
 CALIBRATION_FAILURE_HORIZON = 40  # motor steps before a failure that a failure weight weighs
 PAPER_COSTS = (-1.5, -2.0, -2.0, -1.5, -2.0, -2.0, -0.5)
@@ -444,15 +446,12 @@ class ACLAgent:
     def save(self, path) -> Path:
         path = Path(path)
         meta = {
-            "format": FORMAT,
-            "config": self.config,
-            "decisions": self.decisions,
-            "rng": self.rng.bit_generator.state,
-            "contexts": sorted(self.contexts),
+            "format": FORMAT, "version": VERSION, "agent": "acl", "kind": "acl",
+            "input_size": INPUT_SIZE, "config": self.config, "decisions": self.decisions,
+            "rng": self.rng.bit_generator.state, "contexts": sorted(self.contexts),
             "teacher_counts": self.teacher_counts.tolist(),
-            "label_counts": self.label_counts.tolist(),
-            "calibrating": self.calibrating,
-        }
+            "label_counts": self.label_counts.tolist(), "calibrating": self.calibrating,
+        }  # fmt: skip
         arrays = {}
         for key, ctx in self.contexts.items():
             for k, v in ctx.mix.state().items():
@@ -468,7 +467,11 @@ class ACLAgent:
 
     @classmethod
     def load(cls, path) -> ACLAgent:
-        with open_agent_file(path, FORMAT, "an ACL") as (z, meta):
+        """The ACL of an ACL file (agent ``acl``, its input size; damaged files and
+        non-finite arrays are a :class:`~marl_attn.npz_files.RunFileError`)."""
+        expect = {"agent": "acl", "kind": "acl", "input_size": INPUT_SIZE}
+        z, meta = read_agent_file(path, FORMAT, VERSION, "an ACL", expect)
+        try:
             agent = cls(**meta["config"])
             for key in meta["contexts"]:
                 ctx = agent._context(int(key))
@@ -478,16 +481,18 @@ class ACLAgent:
                 for o, c in enumerate(ctx.q):
                     steps = z[f"c{key}_steps"][o : o + 1]
                     c.set_state({"w": z[f"c{key}_w"][o], "P": z[f"c{key}_P"][o], "steps": steps})
-            if "records_first" in z.files:
+            if "records_first" in z:
                 agent._records = [
                     (f.astype(bool), b.astype(np.float32), int(lab))
                     for f, b, lab in zip(z["records_first"], z["records_beliefs"],
                                          z["records_label"], strict=True)  # fmt: skip
                 ]
-        if meta.get("calibrating"):
-            agent.calibrate()
-        agent.decisions = meta["decisions"]
-        agent.teacher_counts = np.asarray(meta.get("teacher_counts", np.ones(N_MOTOR)), float)
-        agent.label_counts = np.asarray(meta.get("label_counts", np.ones(N_MOTOR)), float)
-        agent.rng.bit_generator.state = meta["rng"]
+            if meta.get("calibrating"):
+                agent.calibrate()
+            agent.decisions = int(meta["decisions"])
+            agent.teacher_counts = np.asarray(meta.get("teacher_counts", np.ones(N_MOTOR)), float)
+            agent.label_counts = np.asarray(meta.get("label_counts", np.ones(N_MOTOR)), float)
+            agent.rng.bit_generator.state = meta["rng"]
+        except (KeyError, ValueError, TypeError, IndexError, AttributeError) as err:
+            raise damaged(path, "ACL", err) from None
         return agent

@@ -42,8 +42,14 @@ class LDEAgent:
         ensemble_boost: float = ENSEMBLE_BOOST,
         ensemble_contrast: float = 1.0,
         is_full_observer: bool = False,
+        agent: str | None = None,
+        kind: str | None = None,
         **hyperparameters,
     ):
+        """``agent``, ``kind``: whose agent this is (``lde_mn``, ``vision``; default None and
+        ``lde`` or ``full_observer``), recorded in its file and checked when loading one."""
+        self.agent = agent
+        self.kind = kind or ("full_observer" if is_full_observer else "lde")
         self.learner = BayesianPartitionLearner(dim, N_MOTOR, seed=seed, **hyperparameters)
         self.demo_eta, self.rl_eta = demo_eta, rl_eta
         self.learn_in_phase3 = learn_in_phase3
@@ -59,7 +65,8 @@ class LDEAgent:
     @classmethod
     def for_agent(cls, agent: str, dim: int, seed: int | None = 0, **overrides) -> LDEAgent:
         kind = {"lde_ir": "ir", "full_observer": "full_observer"}.get(agent, "vision")
-        overrides = {**DEFAULTS[kind], **overrides, "is_full_observer": kind == "full_observer"}
+        overrides = {**DEFAULTS[kind], **overrides, "is_full_observer": kind == "full_observer",
+                     "agent": agent, "kind": kind}  # fmt: skip
         return cls(dim, seed=seed, **overrides)
 
     def act(self, observation, info=None) -> dict:
@@ -128,10 +135,14 @@ class LDEAgent:
         lr.add_rewards(h, reward)
 
     def save(self, path):
-        return self.learner.save(path)
+        """The learner's file, recording this agent's id, kind and input size."""
+        return self.learner.save(path, owner={"agent": self.agent, "kind": self.kind})
 
     def load(self, path) -> LDEAgent:
-        self.learner = BayesianPartitionLearner.load(path)
+        """The learner of a file of this agent (same id, kind and input size; else a
+        :class:`~marl_attn.npz_files.RunFileError`)."""
+        expect = {"agent": self.agent, "kind": self.kind, "input_size": self.learner.dim}
+        self.learner = BayesianPartitionLearner.load(path, expect=expect)
         return self
 
 

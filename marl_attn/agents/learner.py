@@ -48,10 +48,11 @@ import numpy as np
 
 from marl_attn.agents import kernels
 from marl_attn.agents.critic import KalmanCritic
-from marl_attn.agents.files import open_agent_file, save_agent_file
+from marl_attn.agents.files import check_finite, damaged, read_agent_file, save_agent_file
 from marl_attn.agents.mixture import Mixture
 
-FORMAT = "marl_attn.learner/1"
+FORMAT = "marl_attn.learner"
+VERSION = 2  # 2: the file records its agent, kind and input size
 
 
 @dataclass(frozen=True)
@@ -400,11 +401,18 @@ class BayesianPartitionLearner:
             raise ValueError(f"action must be an integer in 0..{self.n_actions - 1}, got {a!r}")
 
     # -- persistence ---------------------------------------------------------------------
-    def save(self, path) -> Path:
-        """Write everything (parameters, mixture, association, critic, RNG) atomically."""
+    def save(self, path, owner: dict | None = None) -> Path:
+        """Write everything (parameters, mixture, association, critic, RNG) atomically;
+        ``owner``: the ``agent`` id and ``kind`` of the agent it learns for (the file records
+        them with its input size, :mod:`marl_attn.agents.files`)."""
         path = Path(path)
+        owner = owner or {}
         meta = {
             "format": FORMAT,
+            "version": VERSION,
+            "agent": owner.get("agent"),
+            "kind": owner.get("kind", "learner"),
+            "input_size": self.dim,
             "dim": self.dim,
             "n_actions": self.n_actions,
             "seed": self.seed,
@@ -421,18 +429,27 @@ class BayesianPartitionLearner:
         return save_agent_file(path, meta, arrays)
 
     @classmethod
-    def load(cls, path) -> BayesianPartitionLearner:
-        """A learner that behaves exactly as the saved one (same beliefs, same RNG stream)."""
-        with open_agent_file(path, FORMAT, "a learner") as (z, meta):
+    def load(cls, path, expect: dict | None = None) -> BayesianPartitionLearner:
+        """A learner that behaves exactly as the saved one (same beliefs, same RNG stream).
+        ``expect``: the ``agent``, ``kind`` and ``input_size`` the file must record; a file
+        that is damaged, of another agent or holding non-finite numbers is a
+        :class:`~marl_attn.npz_files.RunFileError`."""
+        z, meta = read_agent_file(path, FORMAT, VERSION, "a learner", expect)
+        check_finite(path, meta, ("tau", "epsilon", "eta"))
+        try:
+            if meta["dim"] != meta["input_size"]:
+                raise ValueError(f"dim {meta['dim']} but input_size {meta['input_size']}")
             lr = cls(meta["dim"], meta["n_actions"], seed=meta["seed"], **meta["params"])
-            lr.mix.set_state({k[4:]: z[k] for k in z.files if k.startswith("mix_")})
-            lr.critic.set_state({k[7:]: z[k] for k in z.files if k.startswith("critic_")})
+            lr.mix.set_state({k[4:]: z[k] for k in z if k.startswith("mix_")})
+            lr.critic.set_state({k[7:]: z[k] for k in z if k.startswith("critic_")})
             lr.W[:] = z["W"]
             lr.N[:] = z["N"]
             lr.rsum[:] = z["rsum"]
-        lr.tau, lr.epsilon, lr.eta = meta["tau"], meta["epsilon"], meta["eta"]
-        lr.updates = meta["updates"]
-        lr.rng.bit_generator.state = meta["rng"]
+            lr.tau, lr.epsilon, lr.eta = meta["tau"], meta["epsilon"], meta["eta"]
+            lr.updates = int(meta["updates"])
+            lr.rng.bit_generator.state = meta["rng"]
+        except (KeyError, ValueError, TypeError, IndexError, AttributeError) as err:
+            raise damaged(path, "learner", err) from None
         lr.changed()
         return lr
 

@@ -279,14 +279,25 @@ def train(
     ``overrides``: dotted scenario fields (``{"learner.acl.penalty": 30}``), checked like the
     file. ``demo``: a demo file that drives phase 1 in place of the scripted advisor.
     ``pause_at``: stop with a checkpoint when that phase (2 or 3) begins, before any
-    evaluation; the summary is then ``{"paused": True, "run": {...}, "state": ...}``."""
-    from marl_attn.analysis.report import write_report
+    evaluation; the summary is then ``{"paused": True, "run": {...}, "state": ...}``.
+    The run directory's lock is held from before training to the report's last file."""
     from marl_attn.scenario import load_scenario
-    from marl_attn.training.evaluation import evaluate
-    from marl_attn.training.runner import Runner, read_metrics
+    from marl_attn.training.run_lock import RunLock
 
     sc = load_scenario(scenario, **(overrides or {}))
     run_dir = Path(out) if out is not None else default_run_dir(sc.name)
+    with RunLock(run_dir, command):
+        return _train(sc, run_dir, scenario, seed, quick, resume, agents, progress, command,
+                      demo, pause_at)  # fmt: skip
+
+
+def _train(sc, run_dir, scenario, seed, quick, resume, agents, progress, command, demo,
+           pause_at) -> dict:  # fmt: skip
+    """The main job of :func:`train`, under the run's lock."""
+    from marl_attn.analysis.report import write_report
+    from marl_attn.training.evaluation import evaluate
+    from marl_attn.training.runner import Runner, read_metrics
+
     prog, update = _progress() if progress else (None, None)
     runner = Runner(sc, run_dir, seed=seed, agents=agents, quick=quick, progress=update,
                     demo=demo)  # fmt: skip

@@ -3,13 +3,18 @@
 Phase 1: the advisor drives and the LDEs and the full observer learn its demonstrated
 actions; phase 2: the fusion rule drives (max expertness by default) until the motor reward
 per step settles or an episode limit; phase 3: the ACL drives and the LDEs keep learning.
-Every episode appends one JSON line to ``RUN_DIR/metrics.jsonl``. Every
+Every episode appends one JSON line to ``RUN_DIR/metrics.jsonl``. When a run starts, every
 ``phases.checkpoint_every`` episodes and at each phase boundary, ``RUN_DIR/checkpoint/``
-gets every agent's file and the runner's state, written atomically (a new directory, then a
-rename). Each episode is seeded from the run's seed, its phase and its index, and every
-learner keeps its random stream in its file, so a run stopped and resumed (``resume=True``)
-writes the same metrics as one never stopped. While it runs, the runner holds the run
-directory's lock (:mod:`marl_attn.training.run_lock`): a second writer is refused.
+gets every agent's file and the runner's state, replaced so that a kill at any instruction
+leaves a whole checkpoint (:mod:`marl_attn.training.run_files`). Each episode is seeded from
+the run's seed, its phase and its index, and every learner keeps its random stream in its
+file, so a run stopped and resumed (``resume=True``) writes the same metrics as one never
+stopped. A resume checks what it resumes: the same seed and schedule, the same scenario
+(by content hash: a scenario file or ``--set`` that differs is refused, naming the fields),
+each agent's own file, and ``metrics.jsonl`` holding the checkpoint's episodes whole; a
+run whose metrics exist but whose checkpoint cannot be read is refused, never restarted.
+While it runs, the runner holds the run directory's lock
+(:mod:`marl_attn.training.run_lock`): a second writer is refused.
 
 A recorded drive can replace the scripted advisor of phase 1 (``demo=``, a file of
 :func:`marl_attn.advisors.demos.record_demo`): phase 1 then replays its episodes, with their
@@ -21,17 +26,27 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import zlib
 from pathlib import Path
 
 from marl_attn.env.task import LDES
+from marl_attn.npz_files import RunFileError
+from marl_attn.scenario.base import differences, scenario_hash
 from marl_attn.training.episodes import EpisodeStats, run_episode
+from marl_attn.training.run_files import (
+    FORMAT,
+    METRICS,
+    STATE,
+    cut_metrics,
+    read_metrics,
+    read_state,
+    recover_checkpoint,
+    run_scenario,
+    write_checkpoint,
+)
 from marl_attn.training.run_lock import RunLock
 
-STATE = "state.json"
-METRICS = "metrics.jsonl"
-FORMAT = "marl_attn.run/1"
+__all__ = ["FORMAT", "METRICS", "STATE", "Runner", "Schedule", "episode_seed", "read_metrics"]
 
 
 def episode_seed(seed: int, phase: int, episode: int) -> int:
@@ -121,17 +136,24 @@ class Runner:
 
     def _open(self, resume: bool) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        if resume and (self.run_dir / "checkpoint" / STATE).exists():
-            self._restore()
-        elif (self.run_dir / METRICS).exists() and not resume:
+        metrics = self.run_dir / METRICS
+        ck = recover_checkpoint(self.run_dir) if resume else None
+        if ck is not None:
+            self._restore(ck)
+        elif metrics.exists() and not resume:
             raise FileExistsError(
                 f"{self.run_dir} already holds a run; use --resume to continue it or --out "
                 f"to choose another directory"
             )
+        elif metrics.exists() and metrics.stat().st_size > 0:
+            raise RunFileError(
+                f"{self.run_dir}: metrics.jsonl holds episodes but there is no checkpoint to "
+                "resume from (checkpoint/ is missing); train again in another --out"
+            )
         else:
-            (self.run_dir / METRICS).write_text("")
+            metrics.write_text("")
             (self.run_dir / "scenario.json").write_text(self.scenario.model_dump_json(indent=2))
-
+            self.checkpoint()  # from the first episode on, a kill leaves a checkpoint
     def _next_episode(self) -> int:
         """Play the next episode (1), or end the phase (0)."""
         st, sch = self.state, self.schedule
@@ -247,50 +269,46 @@ class Runner:
 
     # -- checkpoints ---------------------------------------------------------------------
     def checkpoint(self) -> Path:
-        """Every agent and the runner's state into ``checkpoint/``, atomically."""
-        final = self.run_dir / "checkpoint"
-        tmp = self.run_dir / "checkpoint.tmp"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir()
-        for agent, policy in self.agents.items():
-            policy.save(tmp / f"{agent}.npz")
-        (tmp / STATE).write_text(json.dumps(self.state, indent=2))
-        old = self.run_dir / "checkpoint.old"
-        if old.exists():
-            shutil.rmtree(old)
-        if final.exists():
-            final.rename(old)
-        tmp.rename(final)
-        if old.exists():
-            shutil.rmtree(old)
-        return final
+        """Every agent and the runner's state into ``checkpoint/``, kill-safe
+        (:func:`marl_attn.training.run_files.write_checkpoint`)."""
+        return write_checkpoint(self.run_dir, self.agents, self.state)
 
-    def _restore(self) -> None:
-        ck = self.run_dir / "checkpoint"
-        state = json.loads((ck / STATE).read_text())
-        if state.get("format") != FORMAT:
-            raise ValueError(f"{ck}: not a marl_attn checkpoint ({state.get('format')!r})")
+    def _restore(self, ck: Path) -> None:
+        """The run's state and every agent from checkpoint ``ck``, after checking they are
+        this run's; ``metrics.jsonl`` is cut to the checkpoint's episodes."""
+        state = read_state(ck / STATE)
         if state["seed"] != self.seed or state["quick"] != self.quick:
             raise ValueError(
                 f"{ck} was made with seed {state['seed']} quick={state['quick']}; resume "
                 f"with the same flags (got seed {self.seed} quick={self.quick})"
             )
+        self._check_scenario()
         was, now = state.get("demo") or {}, self.state.get("demo") or {}
         if state["phase"] == 1 and was.get("sha256") != now.get("sha256"):
             was = was.get("path", "no demo")
             raise ValueError(f"{ck}: phase 1 of this run replays {was}; resume with the same demo")
+        cut_metrics(self.run_dir, state)
         for agent, policy in self.agents.items():
-            loaded = policy.load(ck / f"{agent}.npz")
+            path = ck / f"{agent}.npz"
+            if not path.is_file():
+                raise RunFileError(f"{path}: missing; the checkpoint is incomplete")
+            loaded = policy.load(path)
             if loaded is not None and loaded is not policy:
                 self.agents[agent] = loaded
         self.state = state
-        # Metrics written after the checkpoint are replayed: drop them.
-        path = self.run_dir / METRICS
-        lines = path.read_text().splitlines(keepends=True)[: state["metrics_lines"]]
-        tmp = path.with_name(METRICS + ".tmp")
-        tmp.write_text("".join(lines))
-        os.replace(tmp, path)
+
+    def _check_scenario(self) -> None:
+        """A :class:`RunFileError` unless this runner's scenario is the run's (same content
+        hash as ``scenario.json``): a resume trains on the scenario the run began on."""
+        theirs = run_scenario(self.run_dir)
+        if scenario_hash(theirs) == scenario_hash(self.scenario):
+            return
+        differ = differences(theirs.model_dump(mode="json"), self.scenario.model_dump(mode="json"))
+        raise RunFileError(
+            f"{self.run_dir} was trained on another scenario ({theirs.name!r}; differs in "
+            f"{', '.join(differ)}); resume with its own: marl-attn train "
+            f"{self.run_dir / 'scenario.json'} --out {self.run_dir} --resume, without --set"
+        )
 
 
 def _demo_id(demo) -> dict:
@@ -298,9 +316,3 @@ def _demo_id(demo) -> dict:
     import hashlib
 
     return {"path": str(demo.path), "sha256": hashlib.sha256(demo.path.read_bytes()).hexdigest()}
-
-
-def read_metrics(run_dir) -> list[dict]:
-    """The episodes of a run, in order."""
-    path = Path(run_dir) / METRICS
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]

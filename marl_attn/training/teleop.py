@@ -25,7 +25,6 @@ motor step; None: as fast as it runs), so that a person can react.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -146,25 +145,34 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     ``RUN_DIR/corrections-phaseP-episodeK.npz``, where the session began). ``on_ready()`` is
     called once all is checked, before the window opens. Returns a summary.
     """
+    from marl_attn.training.run_files import STATE, read_state, recover_checkpoint
     from marl_attn.training.run_lock import RunLock
 
     run_dir = Path(run_dir)
-    state_file = run_dir / "checkpoint" / "state.json"
-    if not state_file.is_file():
-        raise TeleopError(f"{run_dir}: no checkpoint to join (not a marl-attn train run?)")
-    state = json.loads(state_file.read_text())
-    if state.get("done"):
-        raise TeleopError(f"{run_dir}: the run has finished training; there is nothing to join")
-    if state["phase"] == 1:
-        raise TeleopError(
-            f"{run_dir} is in phase 1, where the advisor drives; join a run in phase 2 or 3 "
-            "(marl-attn train ... --pause-at 2 stops one there)"
-        )
     if episodes is not None and episodes < 1:
         raise TeleopError(f"episodes must be at least 1, got {episodes}")
-    RunLock(run_dir).acquire().release()  # refuse a live writer before opening a window
-    if gui:
-        check_display()
+    # Held from before the window opens to the last corrections file: one writer a run.
+    with RunLock(run_dir):
+        ck = recover_checkpoint(run_dir)
+        if ck is None:
+            raise TeleopError(f"{run_dir}: no checkpoint to join (not a marl-attn train run?)")
+        state = read_state(ck / STATE)
+        if state["done"]:
+            raise TeleopError(f"{run_dir}: the run has finished training; there is nothing to "
+                              "join")  # fmt: skip
+        if state["phase"] == 1:
+            raise TeleopError(
+                f"{run_dir} is in phase 1, where the advisor drives; join a run in phase 2 or 3 "
+                "(marl-attn train ... --pause-at 2 stops one there)"
+            )
+        if gui:
+            check_display()
+        return _join(run_dir, state, episodes, corrector, record, speed, gui, on_ready)
+
+
+def _join(run_dir: Path, state: dict, episodes, corrector, record, speed, gui,
+          on_ready) -> dict:  # fmt: skip
+    """:func:`join` once the run is checked and locked."""
     import pybullet as p
 
     from marl_attn.advisors.correctors import KeyboardCorrector
@@ -191,7 +199,7 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
                     progress=progress, corrector=recorder,
                     render_mode="human" if gui else None)  # fmt: skip
     runner.schedule.checkpoint_every = 1  # a person's episodes are kept as they end
-    lines = len(read_metrics(run_dir)[: state["metrics_lines"]])
+    lines = state["metrics_lines"]
     if on_ready is not None:
         on_ready()
     try:

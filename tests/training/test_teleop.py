@@ -21,7 +21,7 @@ from marl_attn.advisors.demos import load_demo
 from marl_attn.advisors.recordings import ReplayCorrector, load_corrections
 from marl_attn.cli import main
 from marl_attn.training.run_files import run_scenario
-from marl_attn.training.run_lock import LOCK, RunLock, RunLockedError
+from marl_attn.training.run_lock import LOCK, RunLock, RunLockedError, read_lock
 from marl_attn.training.runner import Runner, episode_seed, read_metrics
 from marl_attn.training.teleop import Paced, TeleopError, check_display, join
 
@@ -128,7 +128,8 @@ def test_joining_a_run_continues_it_and_counts_the_corrections(paused_run, tmp_p
     dead.wait()
     (run / LOCK).write_text(json.dumps({"pid": dead.pid, "host": os.uname().nodename}))
     s = join(run, episodes=2, corrector=ScriptedCorrector(), speed=None, gui=False)
-    assert not (run / LOCK).exists(), "a dead writer's lock is taken over, then released"
+    assert (run / LOCK).read_text() == "", "a dead writer's label is replaced, then emptied"
+    assert read_lock(run) is None
     metrics = read_metrics(run)
     assert [(m["phase"], m["episode"]) for m in metrics] == [(1, 0), (2, 0), (3, 0)]
     new = metrics[1:]
@@ -151,28 +152,41 @@ def test_joining_a_run_continues_it_and_counts_the_corrections(paused_run, tmp_p
     assert read_metrics(again) == metrics
 
 
+def _holder(run: Path) -> subprocess.Popen:
+    """Another process holding ``run``'s lock (until it is killed)."""
+    code = ("import sys, time; from marl_attn.training.run_lock import RunLock; "
+            "RunLock(sys.argv[1], 'marl-attn train').acquire(); print('held', flush=True); "
+            "time.sleep(120)")  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    writer = subprocess.Popen([sys.executable, "-c", code, str(run)], env=env, text=True,
+                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)  # fmt: skip
+    assert writer.stdout.readline() == "held\n"
+    return writer
+
+
 def test_joining_a_run_another_process_writes_is_refused(paused_run, tmp_path):
     run = _copy(paused_run, tmp_path / "run")
-    writer = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    writer = _holder(run)
     try:
-        (run / LOCK).write_text(json.dumps({
-            "pid": writer.pid, "host": os.uname().nodename, "command": "marl-attn train",
-            "since": "2026-01-01 12:00:00",
-        }))  # fmt: skip
+        since = json.loads((run / LOCK).read_text())["since"]
         expected = (
-            f"{run} is being written by process {writer.pid} on {os.uname().nodename} "
-            f"(marl-attn train, since 2026-01-01 12:00:00); wait for it to end or stop it "
-            f"(lock file {run / LOCK})"
+            f"{run}: another process writes this run (pid {writer.pid}, `marl-attn train`, "
+            f"since {since}); wait for it or use another --out"
         )
         with pytest.raises(RunLockedError) as err:
             join(run, episodes=1, corrector=ScriptedCorrector(), speed=None, gui=False)
         assert str(err.value) == expected
         done = _cli("teleop", "--join", str(run), env={"DISPLAY": None})
-        assert (done.returncode, done.stderr) == (2, f"marl-attn teleop: {expected}\n")
+        assert done.returncode == 2
+        assert done.stderr.splitlines()[-1] == f"marl-attn teleop: {expected}"
     finally:
         writer.kill()
         writer.wait()
     assert len(read_metrics(run)) == 1, "nothing was written to the locked run"
+    # Killed, the writer's lock is gone with it (its label stays, naming a dead process).
+    assert read_lock(run) is None
+    s = join(run, episodes=1, corrector=ScriptedCorrector(), speed=None, gui=False)
+    assert s["episodes"] == 1 and len(read_metrics(run)) == 2
 
 
 def test_a_run_in_phase_1_or_finished_cannot_be_joined(paused_run, tmp_path):
@@ -188,18 +202,42 @@ def test_a_run_in_phase_1_or_finished_cannot_be_joined(paused_run, tmp_path):
         join(run, gui=False)
 
 
+def _try_lock_in_a_child(run: Path) -> str:
+    """What a forked child gets from ``RunLock(run).acquire()``: "held" or the refusal."""
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: a process of its own, whatever its parent holds
+        os.close(read)
+        try:
+            RunLock(run).acquire()
+            out = "held"
+        except RunLockedError as err:
+            out = str(err)
+        os.write(write, out.encode())
+        os._exit(0)
+    os.close(write)
+    with os.fdopen(read) as f:
+        out = f.read()
+    os.waitpid(pid, 0)
+    return out
+
+
 def test_the_runner_holds_the_run_lock_while_it_trains(paused_run, tmp_path):
     run = _copy(paused_run, tmp_path / "run")
     seen = []
 
     def progress(phase, episode, total, stats):
         seen.append(json.loads((run / LOCK).read_text())["pid"])
-        with pytest.raises(RunLockedError, match=f"process {os.getpid()} on"):
-            RunLock(run).acquire()
+        out = _try_lock_in_a_child(run)
+        assert out.startswith(f"{run}: another process writes this run (pid {os.getpid()}, `")
+        with RunLock(run):  # within the process that holds it, the lock is re-entrant
+            pass
+        assert _try_lock_in_a_child(run) != "held", "still held after the inner release"
 
     Runner(run_scenario(run), run, seed=0, quick=True, progress=progress).run(resume=True,
                                                                               episodes=1)
-    assert seen == [os.getpid()] and not (run / LOCK).exists()
+    assert seen == [os.getpid()] and (run / LOCK).read_text() == ""
+    assert _try_lock_in_a_child(run) == "held"
 
 
 # -- for real, under Xvfb --------------------------------------------------------------------
