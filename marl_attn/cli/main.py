@@ -137,8 +137,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _overrides(items: list[str]) -> dict:
-    """``--set KEY=VALUE`` options as dotted scenario overrides (each value parsed as YAML)."""
-    import yaml
+    """``--set KEY=VALUE`` options as dotted scenario overrides (each value parsed as YAML,
+    within the bounds of a scenario file)."""
+    from marl_attn.scenario import ScenarioError
+    from marl_attn.scenario.yaml_lines import parse_value
 
     out = {}
     for item in items:
@@ -147,10 +149,9 @@ def _overrides(items: list[str]) -> dict:
         if not sep or not key:
             raise ValueError(f"--set {item!r}: expected KEY=VALUE like learner.acl.penalty=30")
         try:
-            out[key] = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            mark = getattr(e, "problem", None) or "not YAML"
-            raise ValueError(f"--set {item!r}: the value is not valid YAML ({mark})") from None
+            out[key] = parse_value(text, name=f"--set {key} (its value)")
+        except ScenarioError as e:
+            raise ValueError(e.problems[0]) from None
     return out
 
 

@@ -3,8 +3,9 @@
 :func:`check` builds the road (:class:`marl_attn.world.track.Track`) and returns one message
 per problem, each ``field.path: what is wrong and the fix (got VALUE)``:
 
-- the road's extent: the control points must fit in a ``MAX_EXTENT`` square (the ground
-  raster grows with the road's area);
+- the road's extent: the control points must fit in a ``MAX_EXTENT`` square, and the ground
+  raster (which grows with the road's area over ``track.resolution`` squared) must hold at
+  most ``MAX_RASTER_CELLS`` cells;
 - the road meeting itself: two parts of road, each with its markers, must not touch
   (``Track.self_overlaps`` with the markers' reach as the clearance); reported at the
   nearest control point, with the (x, y) of the place;
@@ -38,6 +39,7 @@ from marl_attn.world.track import Track, TrackSpec
 
 CONTACT_MARGIN = 0.01  # [m] free space demanded between two robot bodies at the start
 MAX_EXTENT = 20.0  # [m] side of the square the control points must fit in
+MAX_RASTER_CELLS = 200e6  # cells of the ground raster (1 byte each, and 1 for "on the road")
 MAX_PLACES = 5  # at most this many lines for one kind of problem
 STRAIGHT = 10.0  # [m] a centre-line radius above this counts as straight road
 
@@ -117,7 +119,20 @@ def _extent(scenario: Scenario) -> list[Problem]:
     pts = np.asarray(scenario.track.control_points, dtype=float)
     size = float((pts.max(0) - pts.min(0)).max())
     if size <= MAX_EXTENT:
-        return []
+        t = scenario.track
+        side = (pts.max(0) - pts.min(0) + 2 * (t.margin + t.half_width)) / t.resolution
+        cells = float(side[0] * side[1])
+        if cells <= MAX_RASTER_CELLS:
+            return []
+        return [
+            Problem(
+                ("track", "resolution"),
+                f"the ground raster would hold {cells / 1e6:,.0f} million cells of "
+                f"{t.resolution:g} m, more than {MAX_RASTER_CELLS / 1e6:.0f} million; raise "
+                "the resolution (or shrink the road or track.margin)",
+                t.resolution,
+            )
+        ]
     return [
         Problem(
             ("track", "control_points"),

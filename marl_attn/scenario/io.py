@@ -11,8 +11,9 @@ dotted-path overrides, validates the data with the pydantic models of
     override: camera.renderer: must be one of 'analytic' or 'pybullet' (got 'opengl')
 
 A problem that comes from an override says ``override:`` where a file says ``FILE:LINE:``.
-Problems of the file itself (missing, unreadable, bad YAML, empty) say ``FILE:`` or
-``FILE:LINE:`` and what to do.
+Problems of the file itself (missing, unreadable, too large, bad YAML, control characters,
+too deep, an alias bomb, empty) say ``FILE:`` or ``FILE:LINE:`` and what to do: no file can
+hang or crash the loader (the bounds are in :mod:`marl_attn.scenario.yaml_lines`).
 
 Run ``python -m marl_attn.scenario.io FILE...`` to validate files, or
 ``python -m marl_attn.scenario.io --schema scenarios/schema.json`` to regenerate the JSON
@@ -28,9 +29,9 @@ import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import yaml
 from pydantic import ValidationError
 
+from marl_attn.scenario import yaml_lines
 from marl_attn.scenario.base import ScenarioError
 from marl_attn.scenario.bundled import bundled_dir, bundled_scenarios
 from marl_attn.scenario.checks import Problem, dotted, find_problems, format_problem, show
@@ -41,7 +42,6 @@ Loc = tuple[str | int, ...]
 
 _OVERRIDE_KEY = (True, 0)  # problem lines sort by (from an override, line in the file)
 _NAME = re.compile(r"[A-Za-z0-9_-]+")
-_MAX_DEPTH = 64  # YAML nesting followed when recording lines (aliases can make cycles)
 
 
 # -- public ------------------------------------------------------------------------------
@@ -128,6 +128,7 @@ def write_schema(path: str | Path) -> None:
 def _read(path_or_name: str | Path) -> tuple[str, str]:
     """(the name problem lines use for the file, its text)."""
     name, target = _locate(path_or_name)
+    yaml_lines.check_size(name, target)
     try:
         return name, target.read_text(encoding="utf-8")
     except UnicodeDecodeError as err:
@@ -155,46 +156,6 @@ def _locate(path_or_name: str | Path):
             [f"{text}: no such file, and no bundled scenario of that name (bundled: {names})"]
         )
     raise ScenarioError([f"{text}: no such file (or give a bundled scenario by name: {names})"])
-
-
-class _LineLoader(yaml.SafeLoader):
-    """A SafeLoader that records the line of every mapping key and list item by field path.
-
-    The document is composed first; the lines (1-based) are taken from the start marks of
-    the nodes, then the data is constructed as ``yaml.safe_load`` would.
-    """
-
-    def __init__(self, text: str):
-        super().__init__(text)
-        self.lines: dict[Loc, int] = {}
-        self.duplicates: list[tuple[Loc, int, int]] = []  # (loc, first line, repeated line)
-
-    def load_with_lines(self) -> Any:
-        node = self.get_single_node()
-        if node is None:
-            return None
-        self.lines[()] = node.start_mark.line + 1
-        self._record(node, (), 0)
-        return self.construct_document(node)
-
-    def _record(self, node: yaml.Node, loc: Loc, depth: int) -> None:
-        if depth > _MAX_DEPTH:
-            return
-        if isinstance(node, yaml.MappingNode):
-            seen: dict[str, int] = {}
-            for key_node, value_node in node.value:
-                if not isinstance(key_node, yaml.ScalarNode) or key_node.value == "<<":
-                    continue  # merged keys keep the line of their section
-                key, line = key_node.value, key_node.start_mark.line + 1
-                if key in seen:
-                    self.duplicates.append(((*loc, key), seen[key], line))
-                seen[key] = line
-                self.lines[(*loc, key)] = line  # the last one is the one YAML keeps
-                self._record(value_node, (*loc, key), depth + 1)
-        elif isinstance(node, yaml.SequenceNode):
-            for i, item in enumerate(node.value):
-                self.lines[(*loc, i)] = item.start_mark.line + 1
-                self._record(item, (*loc, i), depth + 1)
 
 
 class _Source(NamedTuple):
@@ -229,13 +190,8 @@ class _Source(NamedTuple):
 
 def _parse(name: str, text: str) -> tuple[dict, _Source, list[tuple[tuple[bool, int], str]]]:
     """The file's data (a mapping), where its fields are, and its duplicate-key problems."""
-    loader = _LineLoader(text)
-    try:
-        data = loader.load_with_lines()
-    except yaml.YAMLError as err:
-        raise ScenarioError([_yaml_problem(name, err)]) from None
-    finally:
-        loader.dispose()
+    loader = yaml_lines.load(name, text)
+    data = loader.data
     if data is None:
         raise ScenarioError(
             [f"{name}:1: the file is empty; a scenario needs at least track.control_points"]
@@ -256,29 +212,6 @@ def _parse(name: str, text: str) -> tuple[dict, _Source, list[tuple[tuple[bool, 
         for loc, first, again in loader.duplicates
     ]
     return data, source, problems
-
-
-def _yaml_problem(name: str, err: yaml.YAMLError) -> str:
-    """One line for a file PyYAML cannot read, at the line it stopped."""
-    mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
-    if not isinstance(err, yaml.MarkedYAMLError) or mark is None:
-        return f"{name}: YAML error: {' '.join(str(err).split())}"
-    problem, context = err.problem or "", err.context or ""
-    if isinstance(err, yaml.constructor.ConstructorError):
-        return (
-            f"{name}:{mark.line + 1}: YAML tag not allowed: {problem}; "
-            "scenario files are plain YAML, remove the tag"
-        )
-    if context.startswith("expected"):
-        text = f"{context}, {problem}"
-    elif context and err.context_mark is not None:
-        text = f"{problem} ({context} from line {err.context_mark.line + 1})"
-    else:
-        text = problem or context
-    return (
-        f"{name}:{mark.line + 1}: YAML syntax error: {text}; "
-        "check the indentation, colons, quotes and brackets there"
-    )
 
 
 def _kind(value: object) -> str:
@@ -317,6 +250,13 @@ def _apply_overrides(data: dict, overrides: dict[str, Any]) -> tuple[list[Loc], 
             problems.append(
                 f"override: {key}: not a dotted field path like camera.renderer or "
                 f"obstacles[0].speed (got {show(value)})"
+            )
+            continue
+        size = yaml_lines.count_values(value)
+        if not 0 <= size <= yaml_lines.MAX_VALUES:
+            problems.append(
+                f"override: {key}: the value nests deeper than {yaml_lines.MAX_DEPTH} levels "
+                f"or holds more than {yaml_lines.MAX_VALUES:,} values; a field needs a few"
             )
             continue
         error, created = _set(data, loc, value)

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     pass
 
 
+MIN_TIME_STEP = 0.0005  # [s] 2 kHz: at most 4,000 physics steps a motor action of 2 s
 Point2 = tuple[float, float]
 WheelSpeeds = Annotated[
     tuple[
@@ -236,7 +237,13 @@ class Physics(_Model):
         description="kinematic: integrate the wheel kinematics and set the pose (fast); "
         "dynamic: wheel joints under velocity control in the physics engine",
     )
-    time_step: float = Field(1.0 / 240.0, gt=0.0, le=0.05, description="[s] physics step")
+    time_step: float = Field(
+        1.0 / 240.0,
+        ge=MIN_TIME_STEP,
+        le=0.05,
+        description="[s] physics step, 0.0005 to 0.05 (a smaller one makes a motor step of the "
+        "dynamic drive take minutes)",
+    )
     control_period: float = Field(
         0.2, gt=0.0, le=2.0, description="[s] one motor action; a whole number of physics steps"
     )

@@ -273,9 +273,11 @@ class Runner:
         (:func:`marl_attn.training.run_files.write_checkpoint`)."""
         return write_checkpoint(self.run_dir, self.agents, self.state)
 
-    def _restore(self, ck: Path) -> None:
-        """The run's state and every agent from checkpoint ``ck``, after checking they are
-        this run's; ``metrics.jsonl`` is cut to the checkpoint's episodes."""
+    def _restore(self, ck: Path | None = None) -> None:
+        """The run's state and every agent from checkpoint ``ck`` (default
+        ``RUN_DIR/checkpoint``), after checking they are this run's; ``metrics.jsonl`` is cut
+        to the checkpoint's episodes."""
+        ck = self.run_dir / "checkpoint" if ck is None else ck
         state = read_state(ck / STATE)
         if state["seed"] != self.seed or state["quick"] != self.quick:
             raise ValueError(
