@@ -56,7 +56,8 @@ def read_agent_file(path, fmt: str, version: int, what: str,
     if wrong:
         raise RunFileError(
             f"{path}: the file of {_owner(meta)}, not of {_owner({**meta, **expect})} "
-            f"({', '.join(wrong)} differ); put each agent's own file back"
+            f"({' and '.join(wrong)} {'differs' if len(wrong) == 1 else 'differ'}); put each "
+            "agent's own file back"
         )
     for name, arr in entries.items():
         if arr.dtype.kind in "fc" and not np.isfinite(arr).all():

@@ -210,9 +210,17 @@ def cut_metrics(run_dir, state: dict) -> None:
             f"{path}: holds {min(whole, len(lines))} whole lines but the checkpoint counts {n} "
             "episodes; episodes were lost (train the run again)"
         )
-    episodes = [_episode_line(path, i + 1, raw) for i, raw in enumerate(lines[:n])]
+    last = None
+    for i, raw in enumerate(lines[:n]):
+        line = _episode_line(path, i + 1, raw)
+        now = (line["phase"], line["episode"])
+        follows = now == (last[0], last[1] + 1) or (now[1] == 0 and now[0] > last[0]) if last \
+            else now[1] == 0  # fmt: skip
+        if not follows:
+            raise RunFileError(f"{path}:{i + 1}: episode {now} after {last}: the lines are out "
+                               "of order; the file is damaged")  # fmt: skip
+        last = now
     phase, k = state["phase"], state["episode"]
-    last = (episodes[-1]["phase"], episodes[-1]["episode"]) if episodes else None
     if (k > 0 and last != (phase, k - 1)) or (k == 0 and last is not None and last[0] >= phase):
         raise RunFileError(
             f"{path}:{n}: the episode there is {last}, but the checkpoint stands after "

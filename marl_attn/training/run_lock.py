@@ -110,7 +110,13 @@ class RunLock:
             mine[1] += 1
             self.held = True
             return self
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as err:
+            raise RunLockedError(
+                f"{self.path}: cannot open the run's lock file ({err.strerror}); it must be a "
+                "file this user can write (remove what is there, or use another --out)"
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as err:
