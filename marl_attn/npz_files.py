@@ -72,3 +72,36 @@ def check_format(meta, path: Path, kind: str, fmt: str, version: int,
             f"{path}: {kind.removesuffix(' file')} format version {meta.get('version')!r}, "
             f"this marl_attn reads version {version}{hint}"
         )
+
+
+#: array kinds for :func:`check_arrays`: whole numbers, or finite real numbers
+WHOLE, REAL = "iu", "iuf"
+
+
+def check_arrays(entries: dict, spec: dict[str, tuple[str, int]], path: Path, kind: str,
+                 error: type[Exception]) -> None:  # fmt: skip
+    """An ``error`` unless each entry named in ``spec`` (``{name: (WHOLE or REAL, ndim)}``)
+    is an array of that kind and number of dimensions, REAL ones finite."""
+    for name, (kinds, ndim) in spec.items():
+        arr = entries.get(name)
+        if arr is None:
+            continue  # the caller names what is missing
+        if arr.dtype.kind not in kinds or arr.ndim != ndim:
+            what = "whole numbers" if kinds == WHOLE else "numbers"
+            raise error(f"{path}: damaged {kind}: {name!r} is not {ndim}-D {what} "
+                        f"({arr.dtype}, shape {arr.shape})")  # fmt: skip
+        if kinds == REAL and arr.dtype.kind == "f" and not np.isfinite(arr).all():
+            raise error(f"{path}: damaged {kind}: {name!r} holds NaN or infinite values")
+
+
+def check_meta(meta: dict, spec: dict[str, tuple[type, ...]], path: Path, kind: str,
+               error: type[Exception]) -> None:  # fmt: skip
+    """An ``error`` unless each key of ``spec`` present in ``meta`` holds one of its types
+    (``int`` excludes booleans)."""
+    for key, types in spec.items():
+        if key not in meta:
+            continue
+        v = meta[key]
+        if not isinstance(v, types) or (isinstance(v, bool) and bool not in types):
+            names = " or ".join("null" if t is type(None) else t.__name__ for t in types)
+            raise error(f"{path}: damaged {kind}: meta {key!r} is {str(v)[:40]!r}, not {names}")

@@ -32,7 +32,16 @@ from pathlib import Path
 import numpy as np
 
 from marl_attn.advisors.excursions import Excursions
-from marl_attn.npz_files import check_format, meta_of, read_npz, write_npz_atomic
+from marl_attn.npz_files import (
+    REAL,
+    WHOLE,
+    check_arrays,
+    check_format,
+    check_meta,
+    meta_of,
+    read_npz,
+    write_npz_atomic,
+)
 from marl_attn.scenario.base import differences as _differences
 from marl_attn.scenario.base import scenario_hash
 from marl_attn.scenario.recipe import Excursions as Settings
@@ -41,6 +50,11 @@ FORMAT = "marl_attn.demo"
 VERSION = 1
 _ARRAYS = ("actions", "advice", "rewards", "xy", "step_starts", "obs_starts")
 _META_KEYS = ("format", "version", "scenario", "scenario_hash", "seeds", "agents")
+_META_TYPES = {"scenario": (dict,), "scenario_hash": (str,), "seeds": (list,), "agents": (list,),
+               "advisor_noise": (int, float, type(None)),
+               "advisor_excursions": (dict, type(None)), "advisor": (str, type(None))}  # fmt: skip
+_ARRAY_KINDS = {"actions": (WHOLE, 1), "advice": (WHOLE, 1), "rewards": (REAL, 1),
+                "xy": (REAL, 2), "step_starts": (WHOLE, 1), "obs_starts": (WHOLE, 1)}  # fmt: skip
 
 
 #: Scenario sections that do not move the robot in phases 2 and 3 (when an episode ends, how
@@ -201,20 +215,27 @@ class Demo:
     def excursions(self):
         """The env's excursions while recording (:class:`marl_attn.advisors.excursions.Excursions`,
         None if off; a demo that does not note them: its scenario's)."""
-        if "advisor_excursions" in self.meta:
-            ex = self.meta["advisor_excursions"]
-        else:
-            ex = self.meta["scenario"].get("phases", {}).get("advisor_excursions")
-        excursions = Excursions.from_settings(Settings(**(ex or {})))
+        try:
+            if "advisor_excursions" in self.meta:
+                ex = self.meta["advisor_excursions"]
+            else:
+                ex = self.meta["scenario"].get("phases", {}).get("advisor_excursions")
+            excursions = Excursions.from_settings(Settings(**(ex or {})))
+        except (AttributeError, TypeError, ValueError) as err:
+            first = " ".join(str(err).split())[:120]
+            raise DemoError(f"{self.path}: damaged demo: its excursions ({first})") from None
         return excursions if excursions.active else None
 
     @property
     def advisor_noise(self) -> float:
         """The env's perturbation rate while recording (the scenario's if not noted)."""
         noise = self.meta.get("advisor_noise")
-        if noise is None:
-            noise = self.meta["scenario"].get("phases", {}).get("advisor_noise", 0.0)
-        return float(noise)
+        try:
+            if noise is None:
+                noise = self.meta["scenario"].get("phases", {}).get("advisor_noise", 0.0)
+            return float(noise)
+        except (AttributeError, TypeError, ValueError):
+            raise DemoError(f"{self.path}: damaged demo: its advisor_noise {noise!r}") from None
 
     def episode_steps(self, e: int) -> slice:
         """The steps of episode ``e``."""
@@ -237,6 +258,11 @@ def _meta(path: Path, entries: dict) -> dict:
     missing = [k for k in _META_KEYS if k not in meta]
     if missing:
         raise DemoError(f"{path}: demo 'meta' lacks {', '.join(missing)}")
+    check_meta(meta, _META_TYPES, path, "demo", DemoError)
+    if not all(isinstance(a, str) for a in meta["agents"]) or not all(
+        isinstance(s, int) and not isinstance(s, bool) for s in meta["seeds"]
+    ):
+        raise DemoError(f"{path}: damaged demo: meta 'agents' must be names, 'seeds' integers")
     return meta
 
 
@@ -246,6 +272,11 @@ def _demo(path: Path, meta: dict, entries: dict) -> Demo:
     missing = [k for k in need if k not in entries]
     if missing:
         raise DemoError(f"{path}: demo lacks the entries {', '.join(missing)}")
+    check_arrays(entries, {**_ARRAY_KINDS, **{f"obs.{a}": (REAL, 2) for a in agents}}, path,
+                 "demo", DemoError)  # fmt: skip
+    if entries["xy"].shape[1:] != (2,):
+        raise DemoError(f"{path}: damaged demo: 'xy' is not (x, y) rows (shape "
+                        f"{entries['xy'].shape})")  # fmt: skip
     arr = {k: entries[k] for k in _ARRAYS}
     steps = len(arr["actions"])
     starts, obs_starts = arr["step_starts"], arr["obs_starts"]

@@ -41,11 +41,22 @@ from marl_attn.advisors.demos import (
     load_demo,
     recording_meta,
 )
-from marl_attn.npz_files import check_format, meta_of, read_npz, write_npz_atomic
+from marl_attn.npz_files import (
+    REAL,
+    WHOLE,
+    check_arrays,
+    check_format,
+    check_meta,
+    meta_of,
+    read_npz,
+    write_npz_atomic,
+)
 
 FORMAT = "marl_attn.corrections"
 VERSION = 1
 _ARRAYS = {"episode": np.int32, "step": np.int32, "proposed": np.int8, "action": np.int8}
+_META_TYPES = {"scenario": (dict,), "scenario_hash": (str,), "episodes": (int,), "seeds": (list,),
+               "phases": (list,), "corrector": (str, type(None))}  # fmt: skip
 
 
 class CorrectionsError(ValueError):
@@ -119,7 +130,15 @@ def load_corrections(path) -> tuple[dict, dict[str, np.ndarray]]:
     missing += [f"meta.{k}" for k in ("scenario", "scenario_hash", "episodes") if k not in meta]
     if missing:
         raise CorrectionsError(f"{path}: corrections file lacks {', '.join(missing)}")
+    check_meta(meta, _META_TYPES, path, "corrections file", CorrectionsError)
+    if meta["episodes"] < 0 or len(meta.get("seeds", [])) not in (0, meta["episodes"]):
+        raise CorrectionsError(f"{path}: damaged corrections file: meta 'episodes' and 'seeds' "
+                               "disagree")  # fmt: skip
+    kinds = {**{k: (WHOLE, 1) for k in _ARRAYS}, "xy": (REAL, 2)}
+    check_arrays(entries, kinds, path, "corrections file", CorrectionsError)
     arrays = {k: entries[k] for k in (*_ARRAYS, "xy")}
+    if arrays["xy"].shape[1:] != (2,):
+        raise CorrectionsError(f"{path}: damaged corrections file: 'xy' is not (x, y) rows")
     n = len(arrays["step"])
     if any(len(v) != n for v in arrays.values()):
         raise CorrectionsError(f"{path}: damaged corrections file: entries of unequal length")
