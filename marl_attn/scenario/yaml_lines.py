@@ -85,17 +85,20 @@ class LineLoader(yaml.SafeLoader):
         """Walk ``node`` as the data will be (aliases expanded), recording lines if
         ``record``; refuse walks deeper than MAX_DEPTH or longer than MAX_VALUES."""
         self._values += 1
+        # an alias's node has the line of its anchor: name the section being expanded
+        line = self.lines.get(loc[:1], node.start_mark.line + 1)
+        section = f" in {loc[0]}" if loc else ""
         if self._values > MAX_VALUES:
             raise self._refuse(
-                node.start_mark.line + 1,
-                f"the aliases (*name) expand to more than {MAX_VALUES:,} values; a scenario "
-                "needs a few hundred: write the repeated sections out, or fewer times",
+                line,
+                f"the aliases (*name){section} expand to more than {MAX_VALUES:,} values; a "
+                "scenario needs a few hundred: write the repeated sections out, or fewer times",
             )
         if depth > MAX_DEPTH:
             raise self._refuse(
-                node.start_mark.line + 1,
-                f"the aliases (*name) nest deeper than {MAX_DEPTH} levels (an alias inside "
-                "the section it names?); a scenario needs a few",
+                line,
+                f"the aliases (*name){section} nest deeper than {MAX_DEPTH} levels (an alias "
+                "inside the section it names?); a scenario needs a few",
             )
         if isinstance(node, yaml.MappingNode):
             seen: dict[str, int] = {}

@@ -217,11 +217,13 @@ class Track:
         bad = pairs[far]
         if len(bad) == 0:
             return []
-        out, seen = [], []
-        for i, _ in bad:
+        # one place per 0.2 m, in the order found (each point once: a crossing has many pairs)
+        first, at = np.unique(bad[:, 0], return_index=True)
+        out, seen = [], np.empty((0, 2))
+        for i in first[np.argsort(at)]:
             p = self.points[i]
-            if all(math.dist(p, q) > 0.2 for q in seen):
-                seen.append(p)
+            if not len(seen) or np.hypot(*(seen - p).T).min() > 0.2:
+                seen = np.vstack([seen, p])
                 out.append((float(p[0]), float(p[1])))
         return out
 
