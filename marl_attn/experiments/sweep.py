@@ -190,9 +190,9 @@ def _attempt(run_dir: Path):
 def _start(run_dir: Path) -> str:
     """``"resumed"`` when the run has a checkpoint, else ``"new"`` (a run stopped before its
     first checkpoint loses its metrics and starts again)."""
-    from marl_attn.training.runner import METRICS, STATE
+    from marl_attn.training.run_files import METRICS, find_checkpoint
 
-    if (run_dir / "checkpoint" / STATE).exists():
+    if find_checkpoint(run_dir) is not None:  # also one a kill left between its renames
         return "resumed"
     (run_dir / METRICS).unlink(missing_ok=True)
     return "new"

@@ -262,6 +262,8 @@ def evaluate_run(run_dir, episodes: int | None = None) -> Path:
     from marl_attn.training.runner import Runner
 
     run_dir = Path(run_dir)
+    if not (run_dir / "scenario.json").is_file():  # (the lock would make the directory)
+        raise FileNotFoundError(f"{run_dir} is not a marl_attn run (no scenario.json)")
     with RunLock(run_dir):
         ck = recover_checkpoint(run_dir)
         if ck is None:

@@ -11,7 +11,9 @@ holder's label stays until the next holder writes its own). The file itself is n
 removed: removing a lock file lets two processes lock two different files of one name.
 
 Within one process the lock is re-entrant (the main job holds it, its runner takes it
-again). It is a process's lock, not a thread's, and a forked child does not hold it.
+again). It is a process's lock, not a thread's. A forked child is not its holder (its own
+``RunLock`` locks anew and is refused), but while it lives its copy of the holder's file
+keeps the lock from being released.
 ``flock`` locks a file on a local file system; on NFS, Linux maps it to the server's
 byte-range locks.
 """

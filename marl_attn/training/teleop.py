@@ -151,6 +151,8 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     run_dir = Path(run_dir)
     if episodes is not None and episodes < 1:
         raise TeleopError(f"episodes must be at least 1, got {episodes}")
+    if not (run_dir / "scenario.json").is_file():  # (the lock would make the directory)
+        raise TeleopError(f"{run_dir}: no checkpoint to join (not a marl-attn train run?)")
     # Held from before the window opens to the last corrections file: one writer a run.
     with RunLock(run_dir):
         ck = recover_checkpoint(run_dir)
