@@ -154,6 +154,7 @@ class Runner:
             metrics.write_text("")
             (self.run_dir / "scenario.json").write_text(self.scenario.model_dump_json(indent=2))
             self.checkpoint()  # from the first episode on, a kill leaves a checkpoint
+
     def _next_episode(self) -> int:
         """Play the next episode (1), or end the phase (0)."""
         st, sch = self.state, self.schedule
@@ -289,14 +290,16 @@ class Runner:
         if state["phase"] == 1 and was.get("sha256") != now.get("sha256"):
             was = was.get("path", "no demo")
             raise ValueError(f"{ck}: phase 1 of this run replays {was}; resume with the same demo")
-        cut_metrics(self.run_dir, state)
+        loaded = {}
         for agent, policy in self.agents.items():
             path = ck / f"{agent}.npz"
             if not path.is_file():
                 raise RunFileError(f"{path}: missing; the checkpoint is incomplete")
-            loaded = policy.load(path)
-            if loaded is not None and loaded is not policy:
-                self.agents[agent] = loaded
+            loaded[agent] = policy.load(path)
+        cut_metrics(self.run_dir, state)  # last: a refused resume leaves the file as it was
+        for agent, policy in loaded.items():
+            if policy is not None and policy is not self.agents[agent]:
+                self.agents[agent] = policy
         self.state = state
 
     def _check_scenario(self) -> None:
