@@ -95,8 +95,8 @@ class ScriptedAdvisor:
 
     **Lanes** (a rule the camera can read, which makes the demonstration learnable: an
     advisor that passes on either side is not). It drives in lane 0 and moves to lane 1 only
-    when a robot is in its way there (within ``pass_distance``) and lane 1 offers ``pass_gain`` more progress
-    over ``plan_time`` (the nearest robot ahead in each lane moving on at its speed, less
+    when a robot is in its way there (within ``pass_distance``) and lane 1 offers
+    ``pass_gain`` more progress over ``plan_time`` (the nearest robot ahead in each lane moving on at its speed, less
     ``follow_gap``); it returns to lane 0 as soon as lane 0 offers nearly as much
     (``keep_right``). It moves into a lane only with room: a robot behind there at least
     ``enter_gap`` back, more if it closes in during a ``change_time`` lane change; a robot
