@@ -93,19 +93,19 @@ class Other:
 class ScriptedAdvisor:
     """An expert driver on ground truth: keeps right (lane 0), overtakes on the left.
 
-    **Lanes** (a rule the camera can read, which makes the demonstration learnable: an
-    advisor that passes on either side is not). It drives in lane 0 and moves to lane 1 only
-    when a robot is in its way there (within ``pass_distance``) and lane 1 offers
-    ``pass_gain`` more progress over ``plan_time`` (the nearest robot ahead in each lane moving on at its speed, less
-    ``follow_gap``); it returns to lane 0 as soon as lane 0 offers nearly as much
+    **Lanes** (a rule the camera can read, which makes the demonstration learnable: an advisor
+    that passes on either side is not). It drives in lane 0 and moves to lane 1 only when a
+    robot is in its way there (within ``pass_distance``) and lane 1 offers ``pass_gain`` more
+    progress over ``plan_time`` (the nearest robot ahead in each lane moving on at its speed,
+    less ``follow_gap``); it returns to lane 0 as soon as lane 0 offers nearly as much
     (``keep_right``). It moves into a lane only with room: a robot behind there at least
-    ``enter_gap`` back, more if it closes in during a ``change_time`` lane change; a robot
-    ahead there at least ``slot_gap`` ahead if it can be followed (faster than the slow
-    action), else far enough to pass and return before it. A driver that wants to change
-    lanes but cannot picks the speed (fast, medium or slow) that opens a gap soonest, looking
-    ``wait_time`` ahead, without closing within ``follow_gap`` of the robot ahead (slow if
-    none does). Otherwise its target speed is the fast action's, less when a robot ahead in
-    its lane is within reach (closing to ``follow_gap`` over ``follow_time``).
+    ``enter_gap`` back, more if it closes in during a ``change_time`` lane change; a robot ahead
+    there at least ``slot_gap`` ahead if it can be followed (faster than the slow action), else
+    far enough to pass and return before it. A driver that wants to change lanes but cannot
+    picks the speed (fast, medium or slow) that opens a gap soonest, looking ``wait_time``
+    ahead, without closing within ``follow_gap`` of the robot ahead (slow if none does).
+    Otherwise its target speed is the fast action's, less when a robot ahead in its lane is
+    within reach (closing to ``follow_gap`` over ``follow_time``).
 
     **Steering**: a short search over motor-action plans on exact kinematics, the other
     robots moving along their lanes (:class:`DrivingParams`); the reference line is the
