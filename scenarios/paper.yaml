@@ -75,3 +75,17 @@ phases:
   # (learned online, every label was imitated at once and the next step's beliefs already
   # said the advisor's action: phase 3 drove far better than the frozen policies could)
   phase3_calibration_episodes: 20
+# The full observer at its own best: trained in a run of its own the paper's way (phase 1
+# without excursions, then phase 2 under the max-expertness fusion; the ACL's recipe left it
+# off the road in every evaluation episode of seed 0), and evaluated in place of the one
+# trained beside the ACL (both are in the report)
+baselines:
+  full_observer:
+    name: the paper's (no excursions, phase 2)
+    set:
+      phases.advisor_excursions.probability: 0
+      phases.phase2_min_episodes: 1
+      phases.phase2_max_episodes: 4
+      phases.advisor_labels: []
+      learner.vision.ensemble_boost: 0
+      learner.ir.ensemble_boost: 0

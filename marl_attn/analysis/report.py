@@ -10,6 +10,10 @@
   first, middle and last tenths of phase 3.
 - Attention: per situation, how often each LDE is consulted and which is the first look
   after the gist, beside the paper's three descriptions.
+- The headline: per policy its failure rate (episodes ended off the road or in a collision)
+  with its 95% Wilson interval, and the recipe that trained it; the bar the ACL is compared
+  with (the best policy that consults all seven); the probe's summary and table
+  (:mod:`marl_attn.training.probe`), when the run was probed.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ PAPER = {
 POLICY_NAMES = {
     "acl": "ACL (learned attention)",
     "full_observer": "full observer (7 consultations)",
+    "full_observer_shared": "full observer, the scenario's recipe",
     "fusion": "max-expertness fusion (phase 2)",
     "advisor": "scripted advisor",
     "random": "random driver",
@@ -178,9 +183,45 @@ def attention_table(summary: dict) -> list[str]:
     return rows
 
 
-def write_report(run_dir, metrics: list[dict], evaluation: dict, meta: dict) -> dict:
-    """Figures, summary.json and report.md in ``run_dir``; returns the summary."""
+#: The paper's own variant of the bundled road: the reference of the departures.
+PAPER_VARIANT = "paper-original"
+
+
+def _previous_probe(run_dir: Path) -> dict | None:
+    path = run_dir / "summary.json"
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text()).get("probe")
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def bar(evaluation: dict) -> dict | None:
+    """The best policy that consults all seven LDEs (the full observer or the seven-LDE
+    product) by motor reward per step, which the ACL is compared with: ``{"policy",
+    "motor_reward_per_step"}`` and how far the ACL's motor reward is below it as a share of
+    the bar's magnitude (``acl_gap``: 0 as good, 0.1 10% lower, negative better; None when
+    the bar is 0); None without either policy."""
+    seven = [(evaluation[p]["motor_reward_per_step"], p) for p in ("full_observer", "all_ldes")
+             if evaluation.get(p)]  # fmt: skip
+    if not seven:
+        return None
+    value, policy = max(seven)
+    out = {"policy": policy, "motor_reward_per_step": value}
+    if evaluation.get("acl"):
+        gap = value - evaluation["acl"]["motor_reward_per_step"]
+        out["acl_gap"] = gap / abs(value) if value else None
+    return out
+
+
+def write_report(run_dir, metrics: list[dict], evaluation: dict, meta: dict,
+                 probe: dict | None = None) -> dict:  # fmt: skip
+    """Figures, summary.json and report.md in ``run_dir``; returns the summary. ``probe``:
+    the probe's result (None: the one already in the run's summary.json, if any)."""
     run_dir = Path(run_dir)
+    if probe is None:
+        probe = _previous_probe(run_dir)
     figs = {
         "fig4": str(fig4(metrics, evaluation, run_dir / "fig4_reward.png").name),
         "fig5": str(fig5(metrics, run_dir / "fig5_histogram.png").name),
@@ -197,6 +238,8 @@ def write_report(run_dir, metrics: list[dict], evaluation: dict, meta: dict) -> 
         },
         "figures": figs,
         "run": meta,
+        "bar": bar(evaluation),
+        "probe": probe,
     }
     _write_text(run_dir / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     _write_text(run_dir / "report.md", _markdown(summary, acl))
@@ -216,8 +259,49 @@ def episode_ends(s: dict) -> str:
     return ", ".join(parts) or "-"
 
 
+def failures_text(s: dict) -> str:
+    """``"3/20 (5-36%)"``: failed episodes and the 95% Wilson interval of the rate."""
+    f = s.get("failures")
+    if not f:
+        return "-"
+    lo, hi = f["ci95"]
+    return f"{f['failures']}/{f['episodes']} ({100 * lo:.0f}-{100 * hi:.0f}%)"
+
+
+def _bar_lines(summary: dict) -> list[str]:
+    b = summary.get("bar")
+    if not b:
+        return []
+    name = POLICY_NAMES[b["policy"]]
+    text = (f"The bar (the best policy that consults all seven): the {name} at "
+            f"{b['motor_reward_per_step']:.3f} motor reward a step")  # fmt: skip
+    if b.get("acl_gap") is not None:
+        gap = b["acl_gap"]
+        text += (f"; the ACL is {100 * gap:.0f}% below it" if gap > 0 else
+                 f"; the ACL is {100 * -gap:.0f}% above it")  # fmt: skip
+    return [text + ".", ""]
+
+
+def _probe_lines(probe: dict | None) -> list[str]:
+    if not probe:
+        return []
+    from marl_attn.training.probe import summary_line, table
+
+    return [
+        "## Probe",
+        "",
+        summary_line(probe),
+        "",
+        f"By situation and kind of state (`marl-attn probe RUN_DIR`; {probe['seconds']:.1f} s):",
+        "",
+        *table(probe),
+        "",
+    ]
+
+
 def _markdown(summary: dict, acl: dict) -> str:
     meta = summary["run"]
+    recipes = meta.get("recipes", {})
     lines = [
         f"# marl_attn run: {meta.get('scenario', '')}, seed {meta.get('seed')}",
         "",
@@ -226,9 +310,9 @@ def _markdown(summary: dict, acl: dict) -> str:
         "",
         "## Headline",
         "",
-        "| policy | consultations / motor step | motor reward / step | total / step "
-        "| laps / episode | collisions / episode | episode ends |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| policy | failures (95% CI) | consultations / motor step | motor reward / step "
+        "| total / step | laps / episode | collisions / episode | episode ends | trained by |",
+        "|" + " --- |" * 9,
     ]
     for key, name in POLICY_NAMES.items():
         s = summary.get(key)
@@ -236,12 +320,16 @@ def _markdown(summary: dict, acl: dict) -> str:
             continue
         total = s.get("adjusted_total_per_step", s["total_per_step"])
         lines.append(
-            f"| {name} | {s['consultations_per_motor_step']:.2f} | "
+            f"| {name} | {failures_text(s)} | {s['consultations_per_motor_step']:.2f} | "
             f"{s['motor_reward_per_step']:.3f} | {total:.3f} | {s['laps_per_episode']:.2f} | "
-            f"{s['collisions_per_episode']:.2f} | {episode_ends(s)} |"
+            f"{s['collisions_per_episode']:.2f} | {episode_ends(s)} | {recipes.get(key, '-')} |"
         )
     lines += [
         "",
+        "A failure is an episode that ended off the road or in a collision; its interval is "
+        "the 95% Wilson interval of the rate.",
+        "",
+        *_bar_lines(summary),
         "The paper: the ACL consults 2.5 LDEs per motor action against the full observer's 7, "
         "at the same level of reward. The full observer's total is adjusted by 7 x the average "
         "punishment unit (footnote 9); that accounting flatters any ACL, so compare the motor "
@@ -272,7 +360,11 @@ def _markdown(summary: dict, acl: dict) -> str:
         "and then the vision region on the obstacle's side; when turning, the region on the "
         "curve's side and not IR.",
         "",
+        *_probe_lines(summary.get("probe")),
         "## Departures from the paper",
+        "",
+        f"Measured against the paper's own variant of the road: `marl-attn train "
+        f"{PAPER_VARIANT}` (scenarios/{PAPER_VARIANT}.yaml).",
         "",
         *[f"- {d}" for d in meta.get("departures", [])],
         "",

@@ -19,13 +19,15 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from marl_attn.scenario.base import _Model
 from marl_attn.scenario.recipe import (
+    BaselineRecipe,
     LdeName,
     Learner,
     Phases,
+    set_dotted,
 )
 from marl_attn.world.epuck import BODY_RADIUS, MAX_WHEEL_SPEED, MOTOR_ACTIONS
 
@@ -380,6 +382,37 @@ class Scenario(_Model):
     labels: Labels = Field(default_factory=Labels)
     learner: Learner = Field(default_factory=Learner)
     phases: Phases = Field(default_factory=Phases)
+    baselines: dict[Literal["full_observer"], BaselineRecipe] = Field(
+        default_factory=dict,
+        description="comparison policies trained with their own recipe in runs of their own "
+        "(marl_attn.training.baselines): {full_observer: {name: ..., set: {...}}}",
+    )
+
+    def baseline_scenario(self, policy: str) -> Scenario | None:
+        """The scenario ``policy``'s own run trains on (its recipe's ``set`` applied, no
+        baselines of its own), or None when it has no recipe of its own."""
+        recipe = self.baselines.get(policy)
+        if recipe is None:
+            return None
+        data = self.model_dump(mode="json")
+        data["baselines"] = {}
+        for key, value in recipe.set.items():
+            set_dotted(data, key, value)
+        return Scenario.model_validate(data)
+
+    @model_validator(mode="after")
+    def _baseline_recipes(self) -> Scenario:
+        for policy in self.baselines:
+            try:
+                self.baseline_scenario(policy)
+            except ValidationError as err:
+                e = err.errors()[0]
+                where = ".".join(str(x) for x in e["loc"])
+                raise ValueError(
+                    f"baselines.{policy}.set makes an invalid scenario: {where}: "
+                    + e["msg"].removeprefix("Value error, ")
+                ) from None
+        return self
 
     @model_validator(mode="after")
     def _lanes(self) -> Scenario:

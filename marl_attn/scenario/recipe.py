@@ -3,9 +3,9 @@ agent (``learner``) and the curriculum (``phases``: episodes, quick schedule, co
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from marl_attn.scenario.base import _Model
 
@@ -305,7 +305,7 @@ class Phases(_Model):
         "ends (its drive is the greedy-to-be policies', as in evaluation) and its values "
         "forget slower (learner.acl.calibration_q); --quick plays at most one",
     )
-    evaluation_episodes: int = Field(5, ge=1, description="greedy episodes per policy")
+    evaluation_episodes: int = Field(20, ge=1, description="greedy episodes per policy")
     checkpoint_every: int = Field(5, ge=1, description="checkpoint every this many episodes")
     fixed_consultations: list[LdeName] = Field(
         ["lde_mn", "lde_mf", "lde_ir"],
@@ -323,3 +323,52 @@ class Phases(_Model):
                 f"{self.phase2_max_episodes}"
             )
         return self
+
+
+#: The sections a baseline's own recipe may change: how it learns, not the road it drives.
+RECIPE_SECTIONS = ("learner.", "phases.")
+#: Fields of ``phases`` that belong to the main job, not to a baseline's training.
+_MAIN_JOB_ONLY = ("phases.evaluation_episodes", "phases.quick", "phases.checkpoint_every")
+
+
+class BaselineRecipe(_Model):
+    """A comparison policy's own training recipe (``baselines.full_observer``): the main job
+    trains that policy in a run of its own (phases 1 and, when the recipe has one, 2) on the
+    scenario with ``set`` applied, and evaluates it in place of the one trained with the
+    scenario's recipe. The road, robot, obstacles and episodes stay the scenario's."""
+
+    name: str = Field(
+        ..., min_length=1, max_length=80,
+        description="a short name of the recipe, for the report (e.g. the paper's)",
+    )  # fmt: skip
+    set: dict[str, Any] = Field(
+        default_factory=dict,
+        description="dotted fields of learner and phases and their values for this policy's "
+        "own run, as --set takes them: {phases.advisor_excursions.probability: 0}",
+    )
+
+    @field_validator("set")
+    @classmethod
+    def _recipe_fields(cls, v: dict) -> dict:
+        for key in v:
+            if not key.startswith(RECIPE_SECTIONS):
+                raise ValueError(
+                    f"{key}: a baseline's recipe sets learner.* or phases.* fields only "
+                    "(the road, robot and episodes stay the scenario's)"
+                )
+            if key.startswith(_MAIN_JOB_ONLY):
+                raise ValueError(f"{key}: set by the main job for every policy, not per baseline")
+        return v
+
+
+def set_dotted(data: dict, key: str, value: Any) -> None:
+    """Set ``data[a][b][c] = value`` for ``key`` "a.b.c" (sections created where missing;
+    the model's validation rejects a name it does not know)."""
+    *path, last = key.split(".")
+    cur = data
+    for part in path:
+        nxt = cur.get(part)
+        if not isinstance(nxt, dict):
+            nxt = cur[part] = {}
+        cur = nxt
+    cur[last] = value

@@ -11,6 +11,14 @@ own, :meth:`marl_attn.agents.acl.ACLAgent.product`, so that a baseline differs f
 in whom it consults only); by default their normalised product.
 
 They follow the agent protocol; ``learn`` does nothing and ``save`` writes their settings.
+
+Every baseline at its own best: a scenario's ``baselines`` section gives a comparison policy
+its own recipe (:class:`marl_attn.scenario.recipe.BaselineRecipe`), and
+:func:`train_baselines` trains it in a run of its own, ``RUN_DIR/baselines/POLICY/`` (its
+metrics, checkpoint and scenario, resumable like any run): phase 1 and, when the recipe has
+one, phase 2. Without a phase 2 the LDEs of that run are :class:`Inert` (in phase 1 the
+advisor drives and the full observer learns nothing from the LDEs, so its lessons are the
+same and the run costs a fraction of a phase 1 with seven learners).
 """
 
 from __future__ import annotations
@@ -35,6 +43,15 @@ class _Fixed:
 
     def load(self, path):
         return self
+
+
+class Inert(_Fixed):
+    """An LDE that says nothing: a uniform belief, no expertness (a stand-in where no one
+    reads its belief)."""
+
+    def act(self, observation, info=None) -> dict:
+        return {"belief": np.full(N_MOTOR, 1.0 / N_MOTOR, dtype=np.float32),
+                "expertness": np.zeros(1, dtype=np.float32)}  # fmt: skip
 
 
 class RandomDriver(_Fixed):
@@ -98,3 +115,75 @@ class RandomConsultations(_Fixed):
             return int(self.rng.choice(free))
         self._target = None
         return _act_on_product(observation, self.fusion)
+
+
+BASELINES_DIR = "baselines"
+
+
+def baseline_dir(run_dir, policy: str) -> Path:
+    """Where ``policy``'s own run lives in the main run's directory."""
+    return Path(run_dir) / BASELINES_DIR / policy
+
+
+def _baseline_runner(scenario, policy: str, run_dir, seed: int, quick: bool, progress=None):
+    from marl_attn.training.runner import Runner
+
+    sc = scenario.baseline_scenario(policy)
+    assert sc is not None, f"no baselines.{policy} recipe"
+    agents = None
+    if sc.phases.phase2_max_episodes == 0:  # phase 1 only: the advisor drives, no fusion
+        agents = {a: Inert() for a in LDES}
+    return Runner(sc, baseline_dir(run_dir, policy), seed=seed, agents=agents, quick=quick,
+                  progress=progress)  # fmt: skip
+
+
+def train_baselines(scenario, run_dir, seed: int, quick: bool, progress=None) -> dict:
+    """Train every policy of ``scenario.baselines`` in its own run (resumed from its
+    checkpoint when there is one; a finished one is only loaded): ``{policy: {"agent",
+    "recipe", "train_seconds", "run_dir"}}``. ``progress``: the runner's callback."""
+    import time
+
+    from marl_attn.training.runner import STATE
+
+    out = {}
+    for policy, recipe in scenario.baselines.items():
+        runner = _baseline_runner(scenario, policy, run_dir, seed, quick, progress)
+        resume = (runner.run_dir / "checkpoint" / STATE).exists()
+        t0 = time.perf_counter()
+        runner.run(resume=resume, pause_at=3)
+        runner.env.close()
+        out[policy] = {
+            "agent": runner.agents[policy],
+            "recipe": recipe.name,
+            "train_seconds": round(time.perf_counter() - t0, 1),
+            "run_dir": str(runner.run_dir),
+        }
+    return out
+
+
+def checkpoint_agents(scenario, checkpoint, seed: int, ids=None) -> dict:
+    """``{agent id: agent}`` loaded from a run's ``checkpoint/`` directory (``ids``: those
+    agents; default all nine), without touching the run's other files."""
+    from marl_attn.agents.factory import default_agents
+
+    ck = Path(checkpoint)
+    agents = default_agents(scenario, seed=seed, agents=ids)
+    for agent, policy in list(agents.items()):
+        loaded = policy.load(ck / f"{agent}.npz")
+        if loaded is not None and loaded is not policy:
+            agents[agent] = loaded
+    return agents
+
+
+def load_baselines(scenario, run_dir, seed: int) -> dict:
+    """``{policy: agent}`` of the trained baselines of a run (from their checkpoints; a
+    recipe whose run has no checkpoint is left out)."""
+    from marl_attn.training.runner import STATE
+
+    out = {}
+    for policy in scenario.baselines:
+        ck = baseline_dir(run_dir, policy) / "checkpoint"
+        if (ck / STATE).exists():
+            sc = scenario.baseline_scenario(policy)
+            out[policy] = checkpoint_agents(sc, ck, seed, ids=[policy])[policy]
+    return out

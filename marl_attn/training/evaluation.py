@@ -5,7 +5,10 @@ Policies (each over ``episodes`` episodes, no learning):
 - ``acl``: phase 3, the trained LDEs and the ACL acting greedily;
 - ``full_observer``: the full observer driving alone (the paper's no-attention case; its
   adjusted total charges it all seven consultations at the average punishment unit,
-  footnote 9);
+  footnote 9); trained with its own recipe when the scenario gives one
+  (``baselines.full_observer``, :func:`marl_attn.training.baselines.train_baselines`);
+- ``full_observer_shared``: with such a recipe, also the full observer trained beside the
+  ACL with the scenario's recipe;
 - ``fusion``: the phase-2 max-expertness fusion of the LDEs and the full observer;
 - ``advisor``: the scripted advisor;
 - ``random``: a random driver;
@@ -20,6 +23,10 @@ The three attention baselines fuse the consulted beliefs as the bundled ACL does
 (:meth:`~marl_attn.agents.acl.ACLAgent.product`: with ``learner.acl.prior_power`` divided by
 the label prior), so that they differ from it only in whom they consult.
 
+Every policy's summary holds ``failures``: the episodes that ended off the road or in a
+collision (:data:`marl_attn.env.task.FAILURE_ENDS`), their rate and its 95% Wilson interval
+(:func:`marl_attn.analysis.stats.failure_rate`).
+
 The advisor's phase-1 perturbations (``phases.advisor_noise`` and ``advisor_excursions``),
 its labels (``phases.advisor_labels``) and the corrector are off during evaluation.
 """
@@ -27,7 +34,8 @@ its labels (``phases.advisor_labels``) and the corrector are off during evaluati
 from __future__ import annotations
 
 from marl_attn.agents.acl import ACLAgent
-from marl_attn.env.task import LDES
+from marl_attn.analysis.stats import failure_rate
+from marl_attn.env.task import FAILURE_ENDS, LDES
 from marl_attn.training.baselines import (
     FixedConsultations,
     RandomConsultations,
@@ -50,11 +58,29 @@ def _episodes(env, agents, seeds, phase, fusion=None) -> dict:
     finally:
         (env.fusion, env.advisor_noise, env.excursions, env.corrector,
          env.advisor_labels) = saved  # fmt: skip
-    return summarise(stats)
+    out = summarise(stats)
+    out["failures"] = failure_rate(sum(e.end in FAILURE_ENDS for e in stats), len(stats))
+    return out
 
 
-def evaluate(env, agents: dict, seed: int, episodes: int, policies=None) -> dict:
-    """{policy: summary} for the policies named (default: all of them)."""
+def fixed_start_note(scenario) -> str | None:
+    """A line when every greedy episode of ``scenario`` is the same drive (no start jitter
+    and no other random stream: the start pose is the same every episode), else None."""
+    j = scenario.robot.start.jitter
+    if j.arc_length or j.lateral or j.heading:
+        return None
+    return (
+        f"{scenario.name}: robot.start.jitter is 0, so every greedy evaluation episode starts "
+        "at the same pose and drives the same way (give robot.start.jitter for different drives)"
+    )
+
+
+def evaluate(env, agents: dict, seed: int, episodes: int, policies=None,
+             baselines: dict | None = None) -> dict:  # fmt: skip
+    """{policy: summary} for the policies named (default: all of them). ``baselines``:
+    policies trained with their own recipe (``{"full_observer": agent}``) that replace the
+    ones in ``agents`` for their rows; the replaced full observer is then evaluated too, as
+    ``full_observer_shared``."""
     from marl_attn.training.runner import episode_seed
 
     seeds = [episode_seed(seed, EVAL_PHASE_TAG, k) for k in range(episodes)]
@@ -74,12 +100,12 @@ def evaluate(env, agents: dict, seed: int, episodes: int, policies=None) -> dict
         if "acl" in wanted or "random_attention" in wanted:
             out["acl"] = _episodes(env, {**ldes, "acl": acl}, seeds, 3)
         p12 = {**ldes, "full_observer": agents["full_observer"]}
+        own = (baselines or {}).get("full_observer")
         if "full_observer" in wanted:
-            out["full_observer"] = _episodes(env, p12, seeds, 2, fusion="full_observer")
-            apu = env.scenario.perception.average_punishment_unit
-            fo = out["full_observer"]
-            fo["consultations_per_motor_step"] = float(len(LDES))
-            fo["adjusted_total_per_step"] = fo["motor_reward_per_step"] + len(LDES) * apu
+            fo_agents = p12 if own is None else {**ldes, "full_observer": own}
+            out["full_observer"] = _full_observer(env, fo_agents, seeds)
+            if own is not None:
+                out["full_observer_shared"] = _full_observer(env, p12, seeds)
         if "fusion" in wanted:
             out["fusion"] = _episodes(env, p12, seeds, 2, fusion="max_expertness")
         if "advisor" in wanted:
@@ -103,3 +129,13 @@ def evaluate(env, agents: dict, seed: int, episodes: int, policies=None) -> dict
         if greedy is not None:
             acl.greedy = greedy
     return out
+
+
+def _full_observer(env, agents: dict, seeds) -> dict:
+    """The full observer driving alone; charged seven consultations a motor step, and its
+    adjusted total (footnote 9)."""
+    fo = _episodes(env, agents, seeds, 2, fusion="full_observer")
+    apu = env.scenario.perception.average_punishment_unit
+    fo["consultations_per_motor_step"] = float(len(LDES))
+    fo["adjusted_total_per_step"] = fo["motor_reward_per_step"] + len(LDES) * apu
+    return fo

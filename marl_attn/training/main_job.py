@@ -215,7 +215,9 @@ def _demo_departure(runner) -> list[str]:
             "scripted advisor"]  # fmt: skip
 
 
-def _progress():
+def _progress(names=None):
+    """A rich progress bar per phase (``names``: phase -> its bar's title)."""
+    names = names or PHASE_NAMES
     try:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
     except ImportError:  # pragma: no cover
@@ -231,7 +233,7 @@ def _progress():
 
     def update(phase, episode, total, stats):
         if phase not in tasks:
-            tasks[phase] = prog.add_task(PHASE_NAMES[phase], total=total, info="")
+            tasks[phase] = prog.add_task(names[phase], total=total, info="")
         ps = stats.per_step()
         info = f"motor reward/step {ps['motor_reward_per_step']:.3f}"
         if phase == 3:
@@ -255,6 +257,51 @@ def _gif(runner, run_dir: Path, seed: int, quick: bool) -> str:
     finally:
         env.close()
     return path.name
+
+
+def recipes(scenario) -> dict[str, str]:
+    """Which recipe trained each policy's row: the scenario's, a baseline's own
+    (``baselines``), or none (the scripted advisor, the random driver)."""
+    own = {p: f"its own: {r.name} (baselines.{p})" for p, r in scenario.baselines.items()}
+    mine = f"the scenario's ({scenario.name})"
+    out = {
+        "acl": mine,
+        "full_observer": own.get("full_observer", mine + ", phases 1-2"),
+        "fusion": mine + ", phases 1-2",
+        "advisor": "none (scripted, ground truth)",
+        "random": "none",
+        "fixed_attention": mine + ", its LDEs",
+        "random_attention": mine + ", its LDEs",
+        "all_ldes": mine + ", its LDEs",
+    }
+    if "full_observer" in own:
+        out["full_observer_shared"] = mine + ", phases 1-2"
+    return out
+
+
+def _baselines(runner, run_dir: Path, seed: int, quick: bool, progress: bool) -> dict:
+    """The scenario's baselines trained in runs of their own (:mod:`.baselines`)."""
+    from marl_attn.training.baselines import train_baselines
+
+    if not runner.scenario.baselines:
+        return {}
+    names = {k: f"full observer's own recipe: {v}" for k, v in PHASE_NAMES.items()}
+    prog, update = _progress(names) if progress else (None, None)
+    if prog is None:
+        return train_baselines(runner.scenario, run_dir, seed, quick)
+    with prog:
+        return train_baselines(runner.scenario, run_dir, seed, quick, progress=update)
+
+
+def _probe(runner, quick: bool, trained: dict) -> dict | None:
+    """The probe of the trained policies (:mod:`.probe`) on the scenario's state set."""
+    from marl_attn.training.probe import probe_agents
+
+    agents = dict(runner.agents)
+    if "full_observer" in trained:
+        agents["full_observer_shared"] = agents["full_observer"]
+        agents["full_observer"] = trained["full_observer"]["agent"]
+    return probe_agents(runner.scenario, agents, quick=quick)
 
 
 def default_run_dir(scenario_name: str) -> Path:
@@ -300,8 +347,11 @@ def train(
     if not state["done"]:
         runner.env.close()
         return {"paused": True, "run": {"run_dir": str(run_dir)}, "state": state}
+    trained = _baselines(runner, run_dir, seed, quick, progress)
     episodes = runner.schedule.evaluation
-    evaluation = evaluate(runner.env, runner.agents, seed, episodes)
+    evaluation = evaluate(runner.env, runner.agents, seed, episodes,
+                          baselines={p: b["agent"] for p, b in trained.items()})  # fmt: skip
+    probe = _probe(runner, quick, trained)
     meta = {
         "scenario": sc.name,
         "seed": seed,
@@ -313,9 +363,11 @@ def train(
         "total_seconds": round(time.perf_counter() - t0, 1),
         "departures": departures(runner.scenario) + _demo_departure(runner),
         "run_dir": str(run_dir),
+        "recipes": recipes(runner.scenario),
+        "baseline_seconds": {p: b["train_seconds"] for p, b in trained.items()},
     }
     meta["gif"] = _gif(runner, run_dir, seed, quick)
-    summary = write_report(run_dir, read_metrics(run_dir), evaluation, meta)
+    summary = write_report(run_dir, read_metrics(run_dir), evaluation, meta, probe=probe)
     (run_dir / "DONE").write_text(json.dumps({"summary": "summary.json"}))
     runner.env.close()
     return summary
