@@ -60,14 +60,18 @@ def iqm(values) -> float:
     return float(trim_mean(vals, proportiontocut=0.25, axis=None))
 
 
+class RliableMissing(ValueError):
+    """rliable is not installed, or does not import (it is the ``sweep`` extra)."""
+
+
 def require_rliable():
-    """rliable's ``library`` and ``metrics`` modules, or a one-line ImportError saying how to
-    install them."""
+    """rliable's ``library`` and ``metrics`` modules, or :class:`RliableMissing` (one line
+    saying how to install them)."""
     try:
         from rliable import library, metrics
     except ImportError as e:
-        raise ImportError(
-            f"rliable is not installed or does not import ({e}); install it with {INSTALL_HINT}"
+        raise RliableMissing(
+            f"rliable does not import ({e}); install it with {INSTALL_HINT}"
         ) from None
     return library, metrics
 
@@ -79,6 +83,8 @@ def iqm_interval(values, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict | No
     vals = np.asarray([v for v in values if v is not None], dtype=float)
     if not len(vals):
         return None
+    if np.ptp(vals) == 0.0:  # every seed the same: so is every resample
+        return {"iqm": float(vals[0]), "ci95": [float(vals[0])] * 2, "n": len(vals)}
     library, metrics = require_rliable()
     scores = {"x": vals.reshape(-1, 1)}  # (runs, tasks): the seeds of one task
 

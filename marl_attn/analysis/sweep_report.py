@@ -1,6 +1,8 @@
 """The sweep's report: median and interquartile range over seeds per scenario and parameter
 values, ``sweep.json`` (the index), ``sweep.md`` and Fig. 4 with a band across seeds
-(``sweep_fig4.png``), every file written atomically. Runs are planned and run in
+(``sweep_fig4.png``), every file written atomically; and per variant and policy the IQM over
+seeds with its 95% interval, the pooled failure rate and the per-seed table
+(:mod:`marl_attn.analysis.over_seeds`). Runs are planned and run in
 :mod:`marl_attn.experiments.sweep`."""
 
 from __future__ import annotations
@@ -10,6 +12,8 @@ import os
 from pathlib import Path
 
 import numpy as np
+
+from marl_attn.analysis.over_seeds import bar_line, iqm_rows, policy_stats, seed_rows
 
 INDEX = "sweep.json"
 REPORT = "sweep.md"
@@ -185,6 +189,38 @@ def _run_rows(index: dict, out: Path) -> list[str]:
     return rows
 
 
+def variant_title(scenario: str, params: dict) -> str:
+    return scenario + (f" ({_params_text(params)})" if params else "")
+
+
+def _policy_sections(index: dict) -> list[str]:
+    """Per variant: the IQM table, the ACL's gap to the bar, the per-seed table."""
+    lines = []
+    variants = by_variant(index["runs"])
+    all_stats = index.get("policy_stats") or [{}] * len(variants)
+    for rs, stats in zip(variants, all_stats, strict=True):
+        if not stats:
+            continue
+        lines += [f"### {variant_title(rs[0]['scenario'], rs[0]['params'])}", "",
+                  *iqm_rows(stats), ""]  # fmt: skip
+        gap = bar_line(stats)
+        if gap:
+            lines += [gap, ""]
+        lines += ["Per seed: motor reward / step (failed / evaluation episodes).", "",
+                  *seed_rows(rs), ""]  # fmt: skip
+    if not lines:
+        return []
+    return [
+        "## Per policy over seeds",
+        "",
+        "The interquartile mean (IQM) over seeds with its 95% stratified-bootstrap interval "
+        "(rliable), and the failed evaluation episodes (off the road or in a collision) "
+        "pooled over seeds with their 95% Wilson interval.",
+        "",
+        *lines,
+    ]
+
+
 def _markdown(index: dict, out: Path) -> str:
     c = index["counts"]
     return "\n".join(
@@ -202,6 +238,7 @@ def _markdown(index: dict, out: Path) -> str:
             "",
             *_headline_rows(index),
             "",
+            *_policy_sections(index),
             "## Fig. 4 across seeds",
             "",
             f"![Fig. 4 across seeds]({FIG4})",
@@ -220,6 +257,7 @@ def write_sweep_report(out, index: dict) -> dict:
 
     out = Path(out)
     _refresh(index)
+    index["policy_stats"] = [policy_stats(rs) for rs in by_variant(index["runs"])]
     index["figures"] = {"fig4": fig4_band(index, out / FIG4).name}
     write_index(out, index)
     _write_text(out / REPORT, _markdown(index, out))

@@ -1,7 +1,8 @@
 """The ``marl-attn`` command line.
 
 Subcommands: ``train [SCENARIO]`` trains the three phases and writes the report;
-``evaluate RUN_DIR`` / ``plot RUN_DIR`` redo a run's evaluation or figures;
+``evaluate RUN_DIR`` / ``plot RUN_DIR`` redo a run's evaluation or figures; ``probe
+RUN_DIR`` measures what each learner learned on advisor-labelled states;
 ``sweep SCENARIO...`` runs many trainings as Ray tasks and one report; ``compare
 SWEEP_DIR...`` draws several sweeps' variants side by side;
 ``validate FILE...`` checks scenario files; ``snapshot [SCENARIO] --out FILE.png``
@@ -62,6 +63,20 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("run_dir")
     e.add_argument("--episodes", type=int, default=None, help="greedy episodes per policy")
 
+    pr = sub.add_parser(
+        "probe",
+        help="agreement of each learner with the advisor on a fixed set of states",
+        description="Probe a run's trained policies on a fixed, seeded set of states of its "
+        "road labelled by the scripted advisor (on its path, off it, other robots near): the "
+        "share of states where each LDE alone, the seven-LDE product, the full observer, the "
+        "ACL and the max-expertness fusion choose the advisor's action, by situation, and "
+        "the ACL's consultations there. Writes RUN_DIR/probe.json and the report's probe "
+        "section. Example: marl-attn probe runs/paper-20261213-120000",
+    )
+    pr.add_argument("run_dir")
+    pr.add_argument("--states", type=int, default=None, metavar="N",
+                    help="states in the set (default 600; 90 for a --quick run)")  # fmt: skip
+
     pl = sub.add_parser(
         "plot",
         help="redraw a run's figures and report from its files",
@@ -101,7 +116,12 @@ def _parser() -> argparse.ArgumentParser:
         "--param learner.acl.penalty=20,40 --out runs/sweep",
     )
     w.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="bundled names or YAML paths")
-    w.add_argument("--seeds", type=int, default=3, metavar="N", help="seeds 0 .. N-1 each")
+    w.add_argument(
+        "--seeds", default=None, metavar="N|A-B",
+        help="seeds 0 .. N-1 each (default 3), or seeds A to B (0-9)",
+    )  # fmt: skip
+    w.add_argument("--seed-list", default=None, metavar="S1,S2,...",
+                   help="these seeds each (3,7,11), in place of --seeds")  # fmt: skip
     w.add_argument(
         "--param", action="append", default=[], metavar="KEY=V1,V2",
         help="a dotted scenario field and its values (YAML scalars); repeat for a grid",
@@ -239,6 +259,54 @@ def _teleop(args) -> int:
     return 0
 
 
+def _seeds(args):
+    """The sweep's seeds: ``--seed-list``, else ``--seeds`` (a count or a range), else 3."""
+    from marl_attn.experiments.sweep import parse_seed_list, parse_seeds
+
+    if args.seed_list is not None and args.seeds is not None:
+        raise ValueError("give --seeds or --seed-list, not both")
+    if args.seed_list is not None:
+        return parse_seed_list(args.seed_list)
+    return parse_seeds(args.seeds or "3")
+
+
+def _fixed_start_notes(files) -> None:
+    """One line for each valid scenario whose greedy episodes are all the same drive."""
+    from marl_attn.scenario import ScenarioError, load_scenario
+    from marl_attn.training.evaluation import fixed_start_note
+
+    for path in files:
+        try:
+            note = fixed_start_note(load_scenario(path))
+        except (ScenarioError, OSError, ValueError):
+            continue  # validate_files said what is wrong with it
+        if note:
+            print(f"note: {path}: {note}")
+
+
+def _fixed_start_note_of_run(run_dir) -> None:
+    from marl_attn.training.evaluation import fixed_start_note
+    from marl_attn.training.run_files import run_scenario
+
+    scenario = run_scenario(run_dir)
+    note = fixed_start_note(scenario)
+    if note:
+        print(f"note: {run_dir} ({scenario.name}): {note}")
+
+
+def _probe(args) -> int:
+    from marl_attn.training.probe import probe_run, summary_line, table
+
+    if args.states is not None and args.states < 3:
+        raise ValueError(f"--states must be at least 3 (a third of each kind), got {args.states}")
+    result = probe_run(args.run_dir, n=args.states)
+    print("\n".join(table(result)))
+    print(summary_line(result))
+    print(f"probed {result['states']} states in {result['seconds']:.1f} s; wrote "
+          f"{args.run_dir}/probe.json")  # fmt: skip
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from marl_attn.scenario import ScenarioError
@@ -280,7 +348,7 @@ def main(argv: list[str] | None = None) -> int:
             from marl_attn.experiments.sweep import run_sweep
 
             index = run_sweep(
-                args.scenarios, args.out, seeds=args.seeds, params=args.param,
+                args.scenarios, args.out, seeds=_seeds(args), params=args.param,
                 quick=args.quick, address=args.address, num_cpus=args.num_cpus,
                 retries=args.retries, progress=not args.no_progress,
                 command="marl-attn " + " ".join(argv if argv is not None else sys.argv[1:]),
@@ -302,17 +370,24 @@ def main(argv: list[str] | None = None) -> int:
             from marl_attn.training.run_files import evaluate_run, plot_run
 
             if args.command == "evaluate":
+                if args.episodes is not None and args.episodes < 1:
+                    raise ValueError(f"--episodes must be at least 1, got {args.episodes}")
+                _fixed_start_note_of_run(args.run_dir)
                 path = evaluate_run(args.run_dir, episodes=args.episodes)
             else:
                 path = plot_run(args.run_dir)
             print(f"wrote {path}")
             return 0
+        if args.command == "probe":
+            return _probe(args)
         if args.command == "teleop":
             return _teleop(args)
         if args.command == "validate":
             from marl_attn.scenario.io import validate_files
 
-            return validate_files(args.files)
+            code = validate_files(args.files)
+            _fixed_start_notes(args.files)
+            return code
         if args.command == "snapshot":
             from marl_attn.analysis.pictures import snapshot
 

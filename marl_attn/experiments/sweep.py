@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from marl_attn.analysis.over_seeds import policy_numbers
 from marl_attn.analysis.sweep_report import (
     HEADLINE,
     counts,
@@ -136,10 +137,45 @@ def scenario_source(text: str) -> tuple[str, str]:
     raise ValueError(f"{text}: no such scenario file or bundled scenario ({', '.join(names)})")
 
 
-def plan(scenarios, seeds: int, params=()) -> list[RunSpec]:
-    """Every (scenario, parameter combination, seed 0 .. seeds-1), in that order."""
-    if seeds < 1:
-        raise ValueError(f"--seeds must be at least 1, got {seeds}")
+def parse_seeds(text: str) -> list[int]:
+    """``--seeds``: ``"10"`` -> seeds 0 .. 9, ``"10-13"`` -> 10, 11, 12, 13."""
+    first, dash, last = text.strip().partition("-")
+    try:
+        a, b = int(first), int(last) if dash else None
+    except ValueError:
+        raise ValueError(f"--seeds {text!r}: expected N (seeds 0 .. N-1) or A-B like 0-9") from None
+    if b is None:
+        if a < 1:
+            raise ValueError(f"--seeds must be at least 1, got {a}")
+        return list(range(a))
+    if a < 0 or b < a:
+        raise ValueError(f"--seeds {text!r}: expected A-B with 0 <= A <= B, like 0-9")
+    return list(range(a, b + 1))
+
+
+def parse_seed_list(text: str) -> list[int]:
+    """``--seed-list``: ``"3,7,11"`` -> [3, 7, 11] (each seed at least 0, none twice)."""
+    try:
+        seeds = [int(t) for t in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--seed-list {text!r}: expected seeds like 3,7,11") from None
+    if any(s < 0 for s in seeds):
+        raise ValueError(f"--seed-list {text!r}: a seed is at least 0")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seed-list {text!r}: a seed given twice")
+    return seeds
+
+
+def plan(scenarios, seeds, params=()) -> list[RunSpec]:
+    """Every (scenario, parameter combination, seed), in that order; ``seeds``: a count N
+    (seeds 0 .. N-1) or the seeds themselves."""
+    if isinstance(seeds, int):
+        if seeds < 1:
+            raise ValueError(f"--seeds must be at least 1, got {seeds}")
+        seeds = range(seeds)
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("no seeds to run; give --seeds N, --seeds A-B or --seed-list")
     grid_axes = []
     for key, values in (parse_param(p) for p in params):
         if any(axis[0][0] == key for axis in grid_axes):
@@ -150,7 +186,7 @@ def plan(scenarios, seeds: int, params=()) -> list[RunSpec]:
         RunSpec(src, label, combo, seed)
         for src, label in sources
         for combo in itertools.product(*grid_axes)
-        for seed in range(seeds)
+        for seed in seeds
     ]
     names = [s.name for s in specs]
     for name in names:
@@ -208,6 +244,7 @@ def run_result(run_dir) -> dict:
     metrics = read_metrics(run_dir)
     return {
         "metrics": {k: summary.get(p, {}).get(f) for k, (p, f) in HEADLINE.items()},
+        "policies": policy_numbers(summary),
         "quick": summary.get("run", {}).get("quick"),
         "reward_per_motor_step": [m["motor_reward_per_step"] for m in metrics],
         "phase": [m["phase"] for m in metrics],
@@ -274,6 +311,7 @@ def _new_index(specs, out: Path, quick: bool, command: str, retries: int) -> dic
             "attempts": None,
             "error": None,
             "metrics": None,
+            "policies": None,
             "reward_per_motor_step": None,
             "phase": None,
         }
@@ -413,7 +451,8 @@ def run_sweep(
 ) -> dict:
     """Run the sweep (see the module docstring) and write its report; returns the index.
 
-    ``scenarios``: bundled names or YAML paths; ``seeds``: seeds 0 .. seeds-1; ``params``:
+    ``scenarios``: bundled names or YAML paths; ``seeds``: a count N (seeds 0 .. N-1) or the
+    seeds themselves; ``params``:
     ``"KEY=V1,V2"`` strings (a grid over them); ``address``: a Ray cluster to join (else a
     local one with ``num_cpus`` CPUs, default all; a Ray already started in this process is
     used as it is); ``retries``: further attempts of a failing run."""
@@ -423,6 +462,9 @@ def run_sweep(
     if retries < 0:
         raise ValueError(f"--retries must be at least 0, got {retries}")
     specs = plan(scenarios, seeds, params)
+    from marl_attn.analysis.stats import require_rliable
+
+    require_rliable()  # the report's statistics: say so before any training
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     command = command or f"marl-attn sweep {' '.join(map(str, scenarios))}"

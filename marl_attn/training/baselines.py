@@ -126,13 +126,18 @@ def baseline_dir(run_dir, policy: str) -> Path:
 
 
 def _baseline_runner(scenario, policy: str, run_dir, seed: int, quick: bool, progress=None):
-    from marl_attn.training.runner import Runner
+    from marl_attn.training.runner import Runner, Schedule
 
     sc = scenario.baseline_scenario(policy)
     assert sc is not None, f"no baselines.{policy} recipe"
     agents = None
-    if sc.phases.phase2_max_episodes == 0:  # phase 1 only: the advisor drives, no fusion
-        agents = {a: Inert() for a in LDES}
+    if Schedule(sc.phases, quick).phase2_max == 0:  # phase 1 only: the advisor drives
+        from marl_attn.agents.factory import default_agents
+
+        # seeded as in a run of all nine (each agent's seed is the run's + its index)
+        full = default_agents(sc, seed=seed)
+        agents = {**{a: Inert() for a in LDES}, "full_observer": full["full_observer"],
+                  "acl": full["acl"]}  # fmt: skip
     return Runner(sc, baseline_dir(run_dir, policy), seed=seed, agents=agents, quick=quick,
                   progress=progress)  # fmt: skip
 

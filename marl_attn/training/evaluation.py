@@ -70,8 +70,8 @@ def fixed_start_note(scenario) -> str | None:
     if j.arc_length or j.lateral or j.heading:
         return None
     return (
-        f"{scenario.name}: robot.start.jitter is 0, so every greedy evaluation episode starts "
-        "at the same pose and drives the same way (give robot.start.jitter for different drives)"
+        "robot.start.jitter is 0, so every greedy evaluation episode starts at the same pose "
+        "and drives the same way (give robot.start.jitter for different drives)"
     )
 
 

@@ -383,4 +383,20 @@ def probe_run(run_dir, n: int | None = None) -> dict:
         agents["full_observer"] = own["full_observer"]
     result = probe_agents(sc, agents, quick=state["quick"], n=n)
     (run_dir / PROBE_FILE).write_text(json.dumps(result, indent=2) + "\n")
+    _into_report(run_dir, result)
     return result
+
+
+def _into_report(run_dir: Path, result: dict) -> None:
+    """The run's summary.json and report.md with this probe (when the run has them)."""
+    from marl_attn.analysis.report import POLICY_NAMES as EVALUATED
+    from marl_attn.analysis.report import write_report
+    from marl_attn.training.runner import read_metrics
+
+    path = run_dir / "summary.json"
+    if not path.exists():
+        return
+    summary = json.loads(path.read_text())
+    evaluation = {k: summary[k] for k in EVALUATED if k in summary}
+    write_report(run_dir, read_metrics(run_dir), evaluation, summary.get("run", {}),
+                 probe=result)  # fmt: skip
