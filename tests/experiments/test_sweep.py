@@ -31,7 +31,14 @@ if ray is None:  # pragma: no cover
     )
 
 from marl_attn.cli import main
-from marl_attn.experiments.sweep import HEADLINE, parse_param, plan, run_sweep
+from marl_attn.experiments.sweep import (
+    HEADLINE,
+    parse_param,
+    parse_seed_list,
+    parse_seeds,
+    plan,
+    run_sweep,
+)
 from marl_attn.training.runner import read_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -201,7 +208,59 @@ def test_a_killed_sweep_started_again_skips_finished_runs_and_resumes_the_rest(
     assert [g["metrics"] for g in groups] == [g["metrics"] for g in swept[1]["groups"]]
 
 
+def test_a_sweep_of_chosen_seeds_writes_the_iqm_table_and_the_per_seed_table(cluster, tmp_path):
+    """--seed-list 3,7 on the quick schedule: per policy the IQM with its interval, the
+    failures pooled over the seeds with their Wilson interval, a row per seed."""
+    from marl_attn.analysis.stats import failure_rate, iqm_interval
+
+    out = tmp_path / "chosen"
+    argv = ["sweep", "paper", "--seed-list", "3,7", "--quick", "--retries", "0",
+            "--no-progress", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    index = json.loads((out / "sweep.json").read_text())
+    assert [r["seed"] for r in index["runs"]] == [3, 7]
+    assert [r["name"] for r in index["runs"]] == ["paper-seed3", "paper-seed7"]
+    (stats,) = index["policy_stats"]
+    runs = index["runs"]
+    for policy in ("acl", "full_observer", "full_observer_shared", "all_ldes", "advisor"):
+        rewards = [r["policies"][policy]["motor_reward_per_step"] for r in runs]
+        summary = json.loads((Path(runs[0]["run_dir"]) / "summary.json").read_text())
+        assert rewards[0] == summary[policy]["motor_reward_per_step"]
+        assert stats[policy]["motor_reward_per_step"] == iqm_interval(rewards)
+        fails = [r["policies"][policy]["failures"] for r in runs]
+        assert stats[policy]["failures"] == failure_rate(sum(fails), 2), "pooled over seeds"
+    lo, hi = stats["acl"]["motor_reward_per_step"]["ci95"]
+    rewards = sorted(r["policies"]["acl"]["motor_reward_per_step"] for r in runs)
+    assert rewards[0] <= lo <= hi <= rewards[1]
+    report = (out / "sweep.md").read_text()
+    acl = stats["acl"]["motor_reward_per_step"]
+    assert f"| ACL (learned attention) | 2 | {acl['iqm']:.3f} [{lo:.3f}, {hi:.3f}] |" in report
+    assert "| seed | ACL (learned attention) |" in report
+    for r in runs:
+        acl = r["policies"]["acl"]
+        cell = f"{acl['motor_reward_per_step']:.3f} ({acl['failures']}/{acl['episodes']})"
+        assert f"| {r['seed']} | {cell} |" in report
+    assert "IQM" in report and "Wilson" in report
+
+
 # -- the plan and the user's errors (no cluster) --------------------------------------------
+@pytest.mark.parametrize(
+    "text, seeds",
+    [("10", list(range(10))), ("0-9", list(range(10))), ("10-13", [10, 11, 12, 13]),
+     ("4-4", [4])],
+)  # fmt: skip
+def test_seeds_are_a_count_or_a_range(text, seeds):
+    assert parse_seeds(text) == seeds
+    assert [s.seed for s in plan(["paper"], parse_seeds(text))] == seeds
+
+
+def test_a_seed_list_is_planned_in_its_order():
+    assert parse_seed_list("3,7,11") == [3, 7, 11]
+    assert [s.name for s in plan(["paper"], [11, 3])] == ["paper-seed11", "paper-seed3"]
+    assert [s.seed for s in plan(["paper"], 3)] == [0, 1, 2], "a count keeps its meaning"
+
+
+
 def test_the_plan_is_a_grid_with_deterministic_names():
     specs = plan(
         ["paper", "winding"], 2, ["learner.acl.penalty=20,40.5", "track.markers.enabled=false"]
@@ -218,6 +277,11 @@ def test_the_plan_is_a_grid_with_deterministic_names():
     [
         (["sweep", "nosuch"], "nosuch: no such scenario file or bundled scenario"),
         (["sweep", "paper", "--seeds", "0"], "--seeds must be at least 1"),
+        (["sweep", "paper", "--seeds", "9-3"], "--seeds '9-3': expected A-B with 0 <= A <= B"),
+        (["sweep", "paper", "--seeds", "x"], "--seeds 'x': expected N (seeds 0 .. N-1) or A-B"),
+        (["sweep", "paper", "--seed-list", "3,3"], "--seed-list '3,3': a seed given twice"),
+        (["sweep", "paper", "--seed-list", "3,a"], "--seed-list '3,a': expected seeds like"),
+        (["sweep", "paper", "--seeds", "2", "--seed-list", "3"], "give --seeds or --seed-list"),
         (["sweep", "paper", "--param", "learner.acl.penalty"], "expected KEY=V1,V2"),
         (["sweep", "paper", "--param", "a=1,1"], "a value given twice"),
         (["sweep", "paper", "paper"], "two runs would share the directory paper-seed0"),
