@@ -183,6 +183,8 @@ def attention_table(summary: dict) -> list[str]:
     return rows
 
 
+#: The policies that consult all seven LDEs: the candidates of the bar.
+SEVEN = ("full_observer", "full_observer_shared", "all_ldes")
 #: The paper's own variant of the bundled road: the reference of the departures.
 PAPER_VARIANT = "paper-original"
 
@@ -198,13 +200,13 @@ def _previous_probe(run_dir: Path) -> dict | None:
 
 
 def bar(evaluation: dict) -> dict | None:
-    """The best policy that consults all seven LDEs (the full observer or the seven-LDE
-    product) by motor reward per step, which the ACL is compared with: ``{"policy",
+    """The best policy that consults all seven LDEs (the full observer at its best: its own
+    recipe's or the scenario's, or the seven-LDE product) by motor reward per step, which the
+    ACL is compared with: ``{"policy",
     "motor_reward_per_step"}`` and how far the ACL's motor reward is below it as a share of
     the bar's magnitude (``acl_gap``: 0 as good, 0.1 10% lower, negative better; None when
     the bar is 0); None without either policy."""
-    seven = [(evaluation[p]["motor_reward_per_step"], p) for p in ("full_observer", "all_ldes")
-             if evaluation.get(p)]  # fmt: skip
+    seven = [(evaluation[p]["motor_reward_per_step"], p) for p in SEVEN if evaluation.get(p)]
     if not seven:
         return None
     value, policy = max(seven)

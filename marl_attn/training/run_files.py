@@ -28,7 +28,10 @@ def evaluate_run(run_dir, episodes: int | None = None) -> Path:
     runner = Runner(run_scenario(run_dir), run_dir, seed=state["seed"], quick=state["quick"])
     runner._restore()
     n = episodes or runner.schedule.evaluation
-    evaluation = evaluate(runner.env, runner.agents, state["seed"], n)
+    from marl_attn.training.baselines import load_baselines
+
+    own = load_baselines(runner.scenario, run_dir, state["seed"])  # baselines' own runs
+    evaluation = evaluate(runner.env, runner.agents, state["seed"], n, baselines=own)
     old = run_dir / "summary.json"
     meta = json.loads(old.read_text())["run"] if old.exists() else {}
     meta.update(evaluation_episodes=n, run_dir=str(run_dir))

@@ -70,7 +70,8 @@ def test_the_quick_run_trains_the_full_observer_with_its_own_recipe(quick_run):
     assert set(loaded) == {"full_observer"}
     for key, value in summary["bar"].items():
         assert key in ("policy", "motor_reward_per_step", "acl_gap") and value is not None
-    best = max(("full_observer", "all_ldes"), key=lambda p: summary[p]["motor_reward_per_step"])
+    best = max(("full_observer", "full_observer_shared", "all_ldes"),
+               key=lambda p: summary[p]["motor_reward_per_step"])  # fmt: skip
     assert summary["bar"]["policy"] == best
 
 
