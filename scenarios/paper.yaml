@@ -75,17 +75,13 @@ phases:
   # (learned online, every label was imitated at once and the next step's beliefs already
   # said the advisor's action: phase 3 drove far better than the frozen policies could)
   phase3_calibration_episodes: 20
-# The full observer at its own best: trained in a run of its own the paper's way (phase 1
-# without excursions, then phase 2 under the max-expertness fusion; the ACL's recipe left it
-# off the road in every evaluation episode of seed 0), and evaluated in place of the one
-# trained beside the ACL (both are in the report)
+# The full observer at its own best: trained in a run of its own (phase 1 only, the LDEs
+# there inert: nothing reads them while the advisor drives) without the excursions, which
+# leave it off the road. Seed 0, 20 episodes: 0 of 20 failed at -0.089 a step, as the paper's
+# way with a phase 2 (-0.089, 0 of 20) at a third of its cost; trained with the recipe above
+# it failed in 20 of 20 (-0.446). The report shows both.
 baselines:
   full_observer:
-    name: the paper's (no excursions, phase 2)
+    name: phase 1 without excursions
     set:
       phases.advisor_excursions.probability: 0
-      phases.phase2_min_episodes: 1
-      phases.phase2_max_episodes: 4
-      phases.advisor_labels: []
-      learner.vision.ensemble_boost: 0
-      learner.ir.ensemble_boost: 0

@@ -42,7 +42,7 @@ POLICY_NAMES = {
     "full_observer": "full observer (7 consultations)",
     "full_observer_shared": "full observer, the scenario's recipe",
     "fusion": "max-expertness fusion (phase 2)",
-    "advisor": "scripted advisor",
+    "advisor": "scripted advisor (the ceiling)",
     "random": "random driver",
     "fixed_attention": "fixed consultations",
     "random_attention": "random consultations, ACL's count",

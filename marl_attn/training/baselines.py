@@ -16,9 +16,10 @@ Every baseline at its own best: a scenario's ``baselines`` section gives a compa
 its own recipe (:class:`marl_attn.scenario.recipe.BaselineRecipe`), and
 :func:`train_baselines` trains it in a run of its own, ``RUN_DIR/baselines/POLICY/`` (its
 metrics, checkpoint and scenario, resumable like any run): phase 1 and, when the recipe has
-one, phase 2. Without a phase 2 the LDEs of that run are :class:`Inert` (in phase 1 the
-advisor drives and the full observer learns nothing from the LDEs, so its lessons are the
-same and the run costs a fraction of a phase 1 with seven learners).
+one (``phases.phase2_max_episodes`` above 0), phase 2. Without a phase 2 (with ``--quick``
+too) the LDEs of that run are :class:`Inert`: in phase 1 the advisor drives and the full
+observer learns nothing from the LDEs, so its lessons are the same, bit for bit, and the run
+costs a fraction of a phase 1 with seven learners.
 """
 
 from __future__ import annotations
@@ -126,12 +127,12 @@ def baseline_dir(run_dir, policy: str) -> Path:
 
 
 def _baseline_runner(scenario, policy: str, run_dir, seed: int, quick: bool, progress=None):
-    from marl_attn.training.runner import Runner, Schedule
+    from marl_attn.training.runner import Runner
 
     sc = scenario.baseline_scenario(policy)
     assert sc is not None, f"no baselines.{policy} recipe"
     agents = None
-    if Schedule(sc.phases, quick).phase2_max == 0:  # phase 1 only: the advisor drives
+    if sc.phases.phase2_max_episodes == 0:  # phase 1 only (--quick too): the advisor drives
         from marl_attn.agents.factory import default_agents
 
         # seeded as in a run of all nine (each agent's seed is the run's + its index)
@@ -155,7 +156,8 @@ def train_baselines(scenario, run_dir, seed: int, quick: bool, progress=None) ->
         runner = _baseline_runner(scenario, policy, run_dir, seed, quick, progress)
         resume = (runner.run_dir / "checkpoint" / STATE).exists()
         t0 = time.perf_counter()
-        runner.run(resume=resume, pause_at=3)
+        # to the end of phase 2, or of phase 1 when the recipe has no phase 2
+        runner.run(resume=resume, pause_at=3 if runner.scenario.phases.phase2_max_episodes else 2)
         runner.env.close()
         out[policy] = {
             "agent": runner.agents[policy],

@@ -18,8 +18,8 @@ OWN = {"name": "test", "set": {"phases.phase2_min_episodes": 1, "phases.phase2_m
 def test_a_baselines_recipe_changes_only_its_own_scenario():
     sc = load_scenario("paper")
     fo = sc.baseline_scenario("full_observer")
-    assert fo.phases.advisor_excursions.probability == 0 and fo.phases.phase2_max_episodes == 4
-    assert fo.phases.advisor_labels == [] and fo.baselines == {}
+    assert fo.phases.advisor_excursions.probability == 0 and fo.baselines == {}
+    assert fo.phases.phase2_max_episodes == 0 and fo.phases.advisor_labels == [3]
     assert sc.phases.phase2_max_episodes == 0, "the scenario's own recipe is left as it is"
     assert fo.track == sc.track and fo.obstacles == sc.obstacles and fo.episode == sc.episode
     assert load_scenario("winding").baseline_scenario("acl") is None
@@ -51,21 +51,23 @@ def test_the_quick_run_trains_the_full_observer_with_its_own_recipe(quick_run):
     own = baseline_dir(out, "full_observer")
     phases = [m["phase"] for m in read_metrics(own)]
     quick = load_scenario("paper").phases.quick
-    assert phases == [1] * quick.phase1_episodes + [2] * quick.phase2_episodes, "phase 2 too"
-    assert json.loads((own / "scenario.json").read_text())["phases"]["advisor_labels"] == []
+    assert phases == [1] * quick.phase1_episodes, "the recipe has no phase 2, --quick neither"
+    fo_scenario = json.loads((own / "scenario.json").read_text())
+    assert fo_scenario["phases"]["advisor_excursions"]["probability"] == 0
+    assert json.loads((own / "checkpoint" / "lde_mn.npz").read_text()) == {"baseline": "Inert"}
     assert [m["phase"] for m in read_metrics(out)].count(2) == quick.phase2_episodes
     # two full observers, each evaluated on the same episodes: the own recipe's and the other
     fo, shared = summary["full_observer"], summary["full_observer_shared"]
     assert fo["episodes"] == shared["episodes"] == quick.evaluation_episodes
     assert fo["consultations_per_motor_step"] == shared["consultations_per_motor_step"] == 7.0
     run = summary["run"]
-    assert run["recipes"]["full_observer"] == "its own: the paper's (no excursions, phase 2) " \
+    assert run["recipes"]["full_observer"] == "its own: phase 1 without excursions " \
         "(baselines.full_observer)"
     assert run["recipes"]["full_observer_shared"] == "the scenario's (paper), phases 1-2"
     assert run["baseline_seconds"]["full_observer"] > 0
     report = (out / "report.md").read_text()
     assert "| full observer, the scenario's recipe |" in report
-    assert "| its own: the paper's (no excursions, phase 2) (baselines.full_observer) |" in report
+    assert "| its own: phase 1 without excursions (baselines.full_observer) |" in report
     loaded = load_baselines(load_scenario("paper"), out, 0)
     assert set(loaded) == {"full_observer"}
     for key, value in summary["bar"].items():

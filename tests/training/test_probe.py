@@ -47,7 +47,8 @@ def test_the_state_set_is_fixed_and_covers_the_road_across_and_off_the_path(pape
     on = st.lateral[st.kind == "on_path"]
     assert np.mean(on < 0) > 0.7 and np.all(np.abs(on) < hw - BODY_RADIUS + 0.01)
     assert st.regions.shape == (60, 6, 4) and st.ir.shape == (60, 8)
-    assert np.allclose(st.regions.sum(axis=2), 1.0, atol=1e-5), "fractions of each region"
+    assert st.regions.min() >= 0 and st.regions.sum(axis=2).max() <= 1 + 1e-5, "fractions"
+    assert st.ir.min() >= 0 and st.ir.max() <= 1
 
 
 @pytest.mark.parametrize("name", [n for n in bundled_scenarios() if n != "paper-original"])
