@@ -77,9 +77,9 @@ phases:
   phase3_calibration_episodes: 20
 # The full observer at its own best: trained in a run of its own (phase 1 only, the LDEs
 # there inert: nothing reads them while the advisor drives) without the excursions, which
-# leave it off the road. Seed 0, 20 episodes: 0 of 20 failed at -0.089 a step, as the paper's
-# way with a phase 2 (-0.089, 0 of 20) at a third of its cost; trained with the recipe above
-# it failed in 20 of 20 (-0.446). The report shows both.
+# leave it off the road. Seed 0, 20 episodes: 0 of 20 failed at -0.089 a step, as with the
+# paper's way and a phase 2 (-0.089, 0 of 20), at a fraction of its cost (80 s of one core);
+# with the recipe above it failed in 20 of 20 (-0.446). The report shows both.
 baselines:
   full_observer:
     name: phase 1 without excursions
