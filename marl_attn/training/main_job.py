@@ -1,8 +1,10 @@
 """The main job: train all three phases on a scenario, evaluate, write the report.
 
 ``train(scenario, out, seed, quick, resume)`` is what ``marl-attn train`` runs: the
-:class:`~marl_attn.training.runner.Runner` with a progress bar per phase, then the greedy
-evaluation of the ACL and the baselines (:mod:`marl_attn.training.evaluation`), then
+:class:`~marl_attn.training.runner.Runner` with a progress bar per phase, then the runs of
+the baselines with a recipe of their own (the scenario's ``baselines``,
+:mod:`marl_attn.training.baselines`), the greedy evaluation of the ACL and the baselines
+(:mod:`marl_attn.training.evaluation`), the probe (:mod:`marl_attn.training.probe`), then
 ``report.md``, ``summary.json`` and the figures (:mod:`marl_attn.analysis.report`).
 """
 
