@@ -118,3 +118,6 @@ phases:
   # (learned online, every label was imitated at once and the next step's beliefs already
   # said the advisor's action: phase 3 drove far better than the frozen policies could)
   phase3_calibration_episodes: 20
+# No recipe of its own for the full observer (baselines): trained without the excursions
+# (phase 1 only) it failed in 20 of 20 episodes of seed 0 (-0.360 a step, 19 collisions),
+# with the recipe above also in 20 of 20 (-0.329): the scenario's recipe trains it.

@@ -139,3 +139,12 @@ phases:
   # (learned online, every label was imitated at once and the next step's beliefs already
   # said the advisor's action: phase 3 drove far better than the frozen policies could)
   phase3_calibration_episodes: 20
+# The full observer at its own best: trained in a run of its own (phase 1 only, the LDEs
+# there inert) without the excursions. Seed 0, 20 episodes: 12 of 20 failed at -0.206 a step;
+# with the recipe above (each excursion ends its phase-1 episode off the road: 15 thousand
+# motor steps of phase 1 against 119 thousand) 20 of 20 failed at -1.328.
+baselines:
+  full_observer:
+    name: phase 1 without excursions
+    set:
+      phases.advisor_excursions.probability: 0
