@@ -275,7 +275,7 @@ def _bar_lines(summary: dict) -> list[str]:
     if not b:
         return []
     name = POLICY_NAMES[b["policy"]]
-    text = (f"The bar (the best policy that consults all seven): the {name} at "
+    text = (f"The bar (the best policy that consults all seven): {name} at "
             f"{b['motor_reward_per_step']:.3f} motor reward a step")  # fmt: skip
     if b.get("acl_gap") is not None:
         gap = b["acl_gap"]

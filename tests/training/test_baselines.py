@@ -42,7 +42,7 @@ def test_a_baselines_recipe_changes_only_its_own_scenario():
 )  # fmt: skip
 def test_a_wrong_recipe_is_one_line(recipe, message):
     with pytest.raises(ScenarioError) as info:
-        load_scenario("winding", **{"baselines": {"full_observer": recipe}})
+        load_scenario("crowded", **{"baselines": {"full_observer": recipe}})
     assert len(info.value.problems) == 1 and message in info.value.problems[0], info.value
 
 
@@ -141,3 +141,17 @@ def test_without_a_phase_2_the_own_run_learns_as_beside_seven_ldes(tmp_path):
     again = train_baselines(sc, tmp_path / "run", seed=3, quick=False)  # finished: loaded
     assert len(read_metrics(baseline_dir(tmp_path / "run", "full_observer"))) == 2
     assert again["full_observer"]["agent"].learner.updates == own.learner.updates > 0
+
+
+def test_evaluate_again_reads_the_full_observers_own_run(quick_run, capsys):
+    from marl_attn.cli import main
+
+    out, summary = quick_run
+    before = json.loads((out / "summary.json").read_text())
+    assert main(["evaluate", str(out)]) == 0
+    assert capsys.readouterr().out.endswith(f"wrote {out / 'report.md'}\n"), "no fixed-start note"
+    after = json.loads((out / "summary.json").read_text())
+    for policy in ("full_observer", "full_observer_shared"):
+        assert after[policy]["motor_reward_per_step"] == before[policy]["motor_reward_per_step"]
+    assert after["probe"] == before["probe"], "the report keeps the probe"
+    assert "## Probe" in (out / "report.md").read_text()
