@@ -287,8 +287,9 @@ def _bar_lines(summary: dict) -> list[str]:
 def _probe_lines(probe: dict | None) -> list[str]:
     if not probe:
         return []
-    from marl_attn.training.probe import summary_line, table
+    from marl_attn.training.probe import summary_line, table, turn_table
 
+    turns = turn_table(probe) if probe.get("turns") else []
     return [
         "## Probe",
         "",
@@ -298,6 +299,8 @@ def _probe_lines(probe: dict | None) -> list[str]:
         "",
         *table(probe),
         "",
+        *(["Where the advisor turns (left or right): the share of the states where the policy "
+           "does not turn, or turns the other way.", "", *turns, ""] if turns else []),
     ]
 
 

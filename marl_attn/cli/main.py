@@ -295,12 +295,14 @@ def _fixed_start_note_of_run(run_dir) -> None:
 
 
 def _probe(args) -> int:
-    from marl_attn.training.probe import probe_run, summary_line, table
+    from marl_attn.training.probe import probe_run, summary_line, table, turn_table
 
     if args.states is not None and args.states < 3:
         raise ValueError(f"--states must be at least 3 (a third of each kind), got {args.states}")
     result = probe_run(args.run_dir, n=args.states)
     print("\n".join(table(result)))
+    print()
+    print("\n".join(turn_table(result)))
     print(summary_line(result))
     print(f"probed {result['states']} states in {result['seconds']:.1f} s; wrote "
           f"{args.run_dir}/probe.json")  # fmt: skip

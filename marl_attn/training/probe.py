@@ -287,16 +287,33 @@ def _shares(hit: np.ndarray, groups: np.ndarray, names) -> dict:
     return {g: float(hit[groups == g].mean()) for g in names if (groups == g).any()}
 
 
+TURNS = (1, 2)  # the motor actions left and right
+
+
+def _misses(chosen: np.ndarray, label: np.ndarray, kind: np.ndarray) -> dict:
+    """Shares of the states where the advisor turns and the policy does not (``missed_turn``)
+    or turns the other way (``opposite_turn``), over all states and per kind of state."""
+    turn, turns = np.isin(label, TURNS), np.isin(chosen, TURNS)
+    out = {}
+    for name, bad in (("missed_turn", turn & ~turns), ("opposite_turn", turn & turns & (
+            chosen != label))):  # fmt: skip
+        bad = bad.astype(float)
+        out[name] = {"all": float(bad.mean()), **_shares(bad, kind, KINDS)}
+    return out
+
+
 def score(states: ProbeStates, actions: dict) -> dict:
     """Agreement with the advisor per policy: over all states (``all``), per situation and
-    per kind of state; the ACL's consultations per decision likewise."""
-    agreement = {}
+    per kind of state; the ACL's consultations per decision likewise; and per policy the
+    disagreements about turning (:func:`_misses`)."""
+    agreement, misses = {}, {}
     for p in POLICY_NAMES:
         if p not in actions:
             continue
         hit = (actions[p] == states.advisor).astype(float)
         agreement[p] = {"all": float(hit.mean()), **_shares(hit, states.situation, SITUATIONS),
                         **_shares(hit, states.kind, KINDS)}  # fmt: skip
+        misses[p] = _misses(actions[p], states.advisor, states.kind)
     out = {
         "states": len(states),
         "seed": PROBE_SEED,
@@ -304,6 +321,7 @@ def score(states: ProbeStates, actions: dict) -> dict:
                    ((states.situation, SITUATIONS), (states.kind, KINDS))
                    for g in names if (col == g).any()},  # fmt: skip
         "agreement": agreement,
+        "turns": misses,
     }
     if "acl_consultations" in actions:
         c = actions["acl_consultations"].astype(float)
@@ -342,6 +360,20 @@ def table(result: dict) -> list[str]:
         rows.append("| ACL consultations / decision | "
                     + " | ".join("-" if cons.get(g) is None else f"{cons[g]:.2f}" for g in cols)
                     + " |")  # fmt: skip
+    return rows
+
+
+def turn_table(result: dict) -> list[str]:
+    """Markdown rows: per policy the share of states (all; on the path, off it, a robot near)
+    where the advisor turns and the policy does not, or turns the other way."""
+    counts = result["counts"]
+    kinds = [k for k in KINDS if k in counts]
+    head = ["policy", *[f"missed turn: {g}" for g in ("all", *kinds)], "opposite turn: all"]
+    rows = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
+    for p, t in result.get("turns", {}).items():
+        cells = [_pct(t["missed_turn"].get(g)) for g in ("all", *kinds)]
+        rows.append(f"| {POLICY_NAMES[p]} | " + " | ".join(cells)
+                    + f" | {_pct(t['opposite_turn']['all'])} |")  # fmt: skip
     return rows
 
 

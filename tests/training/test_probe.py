@@ -72,6 +72,9 @@ def test_a_trained_quick_run_agrees_with_the_advisor_more_than_a_random_driver(q
     cons = result["acl_consultations"]["all"]
     assert 1.0 <= cons <= 7.0
     assert result["seconds"] < 60
+    for policy, t in result["turns"].items():  # turning mistakes are some of the misses
+        bad = t["missed_turn"]["all"] + t["opposite_turn"]["all"]
+        assert bad <= 1 - ag[policy]["all"] + 1e-9, policy
     on_disk = json.loads((out / "probe.json").read_text())
     assert on_disk["agreement"] == ag
     report = (out / "report.md").read_text()
@@ -85,8 +88,22 @@ def test_the_probe_command_prints_its_table_and_summary(quick_run, capsys):
     assert main(["probe", str(out), "--states", "30"]) == 0
     text = capsys.readouterr().out
     assert "| seven-LDE product |" in text and "| ACL consultations / decision |" in text
+    assert "| policy | missed turn: all | missed turn: on_path |" in text
     assert "Probe (30 states labelled by the scripted advisor" in text
     assert f"wrote {out}/probe.json" in text
     assert main(["probe", str(out / "nosuch")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("marl-attn probe: ") and err.count("\n") == 1, err
+
+
+def test_turning_mistakes_are_counted_against_the_advisors_turns():
+    from marl_attn.training.probe import _misses
+
+    label = np.array([1, 1, 2, 2, 0, 0])  # left, left, right, right, fast, fast
+    chosen = np.array([1, 0, 1, 3, 2, 0])
+    kind = np.array(["on_path", "on_path", "off_path", "off_path", "near_robot", "near_robot"])
+    got = _misses(chosen, label, kind)
+    # missed: state 1 (fast for left) and 3 (medium for right); opposite: state 2
+    assert got["missed_turn"] == {"all": 2 / 6, "on_path": 0.5, "off_path": 0.5,
+                                  "near_robot": 0.0}  # fmt: skip
+    assert got["opposite_turn"]["all"] == 1 / 6 and got["opposite_turn"]["off_path"] == 0.5
