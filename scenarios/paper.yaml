@@ -75,3 +75,13 @@ phases:
   # (learned online, every label was imitated at once and the next step's beliefs already
   # said the advisor's action: phase 3 drove far better than the frozen policies could)
   phase3_calibration_episodes: 20
+# The full observer at its own best: trained in a run of its own (phase 1 only, the LDEs
+# there inert: nothing reads them while the advisor drives) without the excursions, which
+# leave it off the road. Seed 0, 20 episodes: 0 of 20 failed at -0.089 a step, as with the
+# paper's way and a phase 2 (-0.089, 0 of 20), at a fraction of its cost (80 s of one core);
+# with the recipe above it failed in 20 of 20 (-0.446). The report shows both.
+baselines:
+  full_observer:
+    name: phase 1 without excursions
+    set:
+      phases.advisor_excursions.probability: 0

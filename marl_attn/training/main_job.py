@@ -1,8 +1,10 @@
 """The main job: train all three phases on a scenario, evaluate, write the report.
 
 ``train(scenario, out, seed, quick, resume)`` is what ``marl-attn train`` runs: the
-:class:`~marl_attn.training.runner.Runner` with a progress bar per phase, then the greedy
-evaluation of the ACL and the baselines (:mod:`marl_attn.training.evaluation`), then
+:class:`~marl_attn.training.runner.Runner` with a progress bar per phase, then the runs of
+the baselines with a recipe of their own (the scenario's ``baselines``,
+:mod:`marl_attn.training.baselines`), the greedy evaluation of the ACL and the baselines
+(:mod:`marl_attn.training.evaluation`), the probe (:mod:`marl_attn.training.probe`), then
 ``report.md``, ``summary.json`` and the figures (:mod:`marl_attn.analysis.report`).
 """
 
@@ -233,6 +235,51 @@ def _gif(runner, run_dir: Path, seed: int, quick: bool) -> str:
     return path.name
 
 
+def recipes(scenario) -> dict[str, str]:
+    """Which recipe trained each policy's row: the scenario's, a baseline's own
+    (``baselines``), or none (the scripted advisor, the random driver)."""
+    own = {p: f"its own: {r.name} (baselines.{p})" for p, r in scenario.baselines.items()}
+    mine = f"the scenario's ({scenario.name})"
+    out = {
+        "acl": mine,
+        "full_observer": own.get("full_observer", mine + ", phases 1-2"),
+        "fusion": mine + ", phases 1-2",
+        "advisor": "none (scripted, ground truth)",
+        "random": "none",
+        "fixed_attention": mine + ", its LDEs",
+        "random_attention": mine + ", its LDEs",
+        "all_ldes": mine + ", its LDEs",
+    }
+    if "full_observer" in own:
+        out["full_observer_shared"] = mine + ", phases 1-2"
+    return out
+
+
+def _baselines(runner, run_dir: Path, seed: int, quick: bool, progress: bool) -> dict:
+    """The scenario's baselines trained in runs of their own (:mod:`.baselines`)."""
+    from marl_attn.training.baselines import train_baselines
+
+    if not runner.scenario.baselines:
+        return {}
+    names = {k: f"full observer's own recipe: {v}" for k, v in PHASE_NAMES.items()}
+    if not progress:
+        return train_baselines(runner.scenario, run_dir, seed, quick)
+    shown, update = phase_progress(names)
+    with shown:
+        return train_baselines(runner.scenario, run_dir, seed, quick, progress=update)
+
+
+def _probe(runner, quick: bool, trained: dict) -> dict | None:
+    """The probe of the trained policies (:mod:`.probe`) on the scenario's state set."""
+    from marl_attn.training.probe import probe_agents
+
+    agents = dict(runner.agents)
+    if "full_observer" in trained:
+        agents["full_observer_shared"] = agents["full_observer"]
+        agents["full_observer"] = trained["full_observer"]["agent"]
+    return probe_agents(runner.scenario, agents, quick=quick)
+
+
 def default_run_dir(scenario_name: str) -> Path:
     return Path("runs") / f"{scenario_name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
 
@@ -284,8 +331,11 @@ def _train(sc, run_dir, scenario, seed, quick, resume, agents, progress, command
     if not state["done"]:
         runner.env.close()
         return {"paused": True, "run": {"run_dir": str(run_dir)}, "state": state}
+    trained = _baselines(runner, run_dir, seed, quick, progress)
     episodes = runner.schedule.evaluation
-    evaluation = evaluate(runner.env, runner.agents, seed, episodes)
+    evaluation = evaluate(runner.env, runner.agents, seed, episodes,
+                          baselines={p: b["agent"] for p, b in trained.items()})  # fmt: skip
+    probe = _probe(runner, quick, trained)
     meta = {
         "scenario": sc.name,
         "seed": seed,
@@ -297,9 +347,11 @@ def _train(sc, run_dir, scenario, seed, quick, resume, agents, progress, command
         "total_seconds": round(time.perf_counter() - t0, 1),
         "departures": departures(runner.scenario) + _demo_departure(runner),
         "run_dir": str(run_dir),
+        "recipes": recipes(runner.scenario),
+        "baseline_seconds": {p: b["train_seconds"] for p, b in trained.items()},
     }
     meta["gif"] = _gif(runner, run_dir, seed, quick)
-    summary = write_report(run_dir, read_metrics(run_dir), evaluation, meta)
+    summary = write_report(run_dir, read_metrics(run_dir), evaluation, meta, probe=probe)
     (run_dir / "DONE").write_text(json.dumps({"summary": "summary.json"}))
     runner.env.close()
     return summary

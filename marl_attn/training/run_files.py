@@ -257,6 +257,7 @@ def evaluate_run(run_dir, episodes: int | None = None) -> Path:
     """Load the run's checkpoint, evaluate greedily again, rewrite summary.json and report.md
     (holding the run's lock: it writes the run directory)."""
     from marl_attn.analysis.report import write_report
+    from marl_attn.training.baselines import load_baselines
     from marl_attn.training.evaluation import evaluate
     from marl_attn.training.run_lock import RunLock
     from marl_attn.training.runner import Runner
@@ -273,7 +274,8 @@ def evaluate_run(run_dir, episodes: int | None = None) -> Path:
         try:
             runner._restore(ck)
             n = episodes or runner.schedule.evaluation
-            evaluation = evaluate(runner.env, runner.agents, state["seed"], n)
+            own = load_baselines(runner.scenario, run_dir, state["seed"])  # their own runs
+            evaluation = evaluate(runner.env, runner.agents, state["seed"], n, baselines=own)
             old = run_dir / "summary.json"
             meta = _summary(old).get("run", {}) if old.exists() else {}
             meta.update(evaluation_episodes=n, run_dir=str(run_dir))
