@@ -144,13 +144,16 @@ def _locate(path_or_name: str | Path):
     path = Path(path_or_name)
     if path.is_file():
         return text, path
-    if path.is_dir():
-        raise ScenarioError([f"{text}: is a directory; give a scenario .yaml file"])
     names = ", ".join(bundled_scenarios())
     if isinstance(path_or_name, str) and _NAME.fullmatch(text):
+        # a bare name is a bundled scenario, even where a folder of that name is at hand (a
+        # sweep's or a run's directory called ``paper``)
         resource = bundled_dir() / f"{text}.yaml"
         if resource.is_file():
             return str(resource), resource
+    if path.is_dir():
+        raise ScenarioError([f"{text}: is a directory; give a scenario .yaml file"])
+    if isinstance(path_or_name, str) and _NAME.fullmatch(text):
         raise ScenarioError(
             [f"{text}: no such file, and no bundled scenario of that name (bundled: {names})"]
         )

@@ -531,3 +531,12 @@ def test_the_ldes_product_aware_share_is_a_share():
         "override: learner.ir.ensemble_boost: must be at least 0 (got -0.1)",
     ]
     assert load("paper").learner.vision.ensemble_boost == 0.5, "the bundled recipe's share"
+
+
+def test_a_bundled_name_is_the_bundled_scenario_beside_a_folder_of_that_name(tmp_path,
+                                                                              monkeypatch):
+    (tmp_path / "paper").mkdir()  # e.g. a sweep's output folder
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("paper").name == "paper"
+    with pytest.raises(ScenarioError, match="is a directory"):
+        load_scenario("./paper")
