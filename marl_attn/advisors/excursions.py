@@ -12,6 +12,12 @@ then ``advisor``); ``advisor_action`` holds the advisor's choice, the lesson. Th
 injection for imitation learning with a longer correlation time (compare DART, Laskey et al.
 2017), a departure from the paper.
 
+``stop_before`` (None: off) ends a running excursion, before its drawn length, when holding
+its action that many more control periods would take the body past the road's edge or into
+another robot (the env asks the scripted corrector's kinematic check): the robot comes close
+to the edge and the advisor's way back is driven and labelled, where an excursion run to its
+end would often leave the road and end the phase-1 episode there.
+
 ``near_robot_probability`` (None: ``probability``) is the start probability instead while
 another robot lies within ``near_robot_gap`` metres (body to body) to the left, ahead or to the
 right: more excursions where the collisions come. On the paper's road phase 1 drives that
@@ -39,6 +45,7 @@ class Excursions:
         max_steps: int,
         near_robot_probability: float | None = None,
         near_robot_gap: float = 0.5,
+        stop_before: int | None = None,
     ):
         for p in (probability, near_robot_probability):
             if p is not None and not 0.0 <= p <= 1.0:
@@ -57,6 +64,9 @@ class Excursions:
             None if near_robot_probability is None else float(near_robot_probability)
         )
         self.near_robot_gap = float(near_robot_gap)
+        if stop_before is not None and stop_before < 1:
+            raise ValueError(f"stop_before must be at least 1 control period, got {stop_before}")
+        self.stop_before = None if stop_before is None else int(stop_before)
         self.reset()
 
     @classmethod
@@ -68,6 +78,7 @@ class Excursions:
             settings.max_steps,
             settings.near_robot_probability,
             settings.near_robot_gap,
+            settings.stop_before,
         )
 
     @property
@@ -97,9 +108,12 @@ class Excursions:
         rng: np.random.Generator,
         gap: float = math.inf,
         side: str = "none",
+        danger=None,
     ) -> int | None:
         """The held action of this motor step (None: the advisor's or the noise's step);
-        ``gap`` and ``side`` say where the nearest robot is (see ``start_probability``).
+        ``gap`` and ``side`` say where the nearest robot is (see ``start_probability``);
+        ``danger(action, periods)`` says whether holding ``action`` that many control periods
+        fails (asked only with ``stop_before``).
 
         Draws from ``rng`` only when the start probability is above 0, so that a scenario
         without excursions keeps its random stream."""
@@ -110,5 +124,9 @@ class Excursions:
             others = [a for a in range(len(MOTOR_ACTIONS)) if a != int(advice)]
             self.action = int(others[int(rng.integers(len(others)))])
             self.left = int(rng.integers(self.min_steps, self.max_steps + 1))
+        if self.stop_before is not None and danger is not None:
+            if danger(self.action, self.stop_before):
+                self.left = 0  # the advisor takes over before the failure
+                return None
         self.left -= 1
         return self.action

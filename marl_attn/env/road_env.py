@@ -262,6 +262,17 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if self._world is not None and hasattr(helper, "attach"):
             helper.attach(self._world)
 
+    def _excursion_danger(self, action: int, periods: int) -> bool:
+        """Whether holding ``action`` for ``periods`` control periods leaves the road or hits
+        a robot (the scripted corrector's kinematic check; ``stop_before`` of excursions)."""
+        world, made, check = getattr(self, "_excursion_check", (None, None, None))
+        if world is not self.world or made != periods:
+            from marl_attn.advisors.correctors import ScriptedCorrector
+
+            check = ScriptedCorrector.for_world(self.world, horizon=periods)
+            self._excursion_check = (self.world, periods, check)
+        return check.danger(self.world.truth, action)
+
     # -- episode -----------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
         if options and "phase" in options:
@@ -305,8 +316,9 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             if self.excursions is not None:
                 t = w.truth
                 held = self.excursions.step(
-                    self._advice, self._noise_rng, t.nearest_obstacle_gap, t.nearest_obstacle_side
-                )
+                    self._advice, self._noise_rng, t.nearest_obstacle_gap,
+                    t.nearest_obstacle_side, self._excursion_danger,
+                )  # fmt: skip
             if held is not None:
                 motor = held
                 chosen_by = "excursion" if motor != self._advice else "advisor"

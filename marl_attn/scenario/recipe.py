@@ -242,6 +242,15 @@ class Excursions(_Model):
     near_robot_gap: float = Field(
         0.5, gt=0.0, description="[m] body-to-body distance within which a robot is near"
     )
+    stop_before: int | None = Field(
+        None,
+        ge=1,
+        le=20,
+        description="an excursion ends, and the advisor drives back, when holding its action "
+        "this many more control periods would take the body past the road's edge or into "
+        "another robot (null: it runs its drawn length, often off the road, which ends the "
+        "episode)",
+    )
 
     @model_validator(mode="after")
     def _steps(self) -> Excursions:
