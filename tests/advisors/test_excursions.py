@@ -217,3 +217,47 @@ def test_an_ldes_lesson_on_an_excursion_step_is_the_advisors_choice():
     for _ in range(20):
         demo.learn(x, demo.act(x), -0.5, x, False, False, info)
     assert int(np.argmax(demo.act(x)["belief"])) == 0
+
+
+def test_an_excursion_with_stop_before_ends_when_its_action_would_fail():
+    ex = Excursions(probability=1.0, min_steps=6, max_steps=6, stop_before=3)
+    rng = np.random.default_rng(3)
+    asked = []
+
+    def danger(action, periods):
+        asked.append((action, periods))
+        return len(asked) >= 3  # safe twice, then a failure ahead
+
+    first = ex.step(advice=2, rng=rng, danger=danger)
+    assert first is not None and ex.step(advice=2, rng=rng, danger=danger) == first
+    assert ex.step(advice=2, rng=rng, danger=danger) is None, "the advisor's step, not held"
+    assert not ex.running, "the excursion ended before its drawn 6 steps"
+    assert asked == [(first, 3)] * 3
+    # without stop_before the check is never asked and the excursion runs its length
+    plain = Excursions(probability=1.0, min_steps=6, max_steps=6)
+    held = [plain.step(advice=2, rng=np.random.default_rng(3), danger=danger)]
+    held += [plain.step(advice=2, rng=rng, danger=danger) for _ in range(5)]
+    assert held == [first] * 6 and len(asked) == 3
+    with pytest.raises(ValueError, match="stop_before must be at least 1"):
+        Excursions(0.1, 3, 8, stop_before=0)
+
+
+def _phase1_episode(stop_before, seed: int) -> tuple[int, str]:
+    sc = load_scenario("paper", **{"phases.advisor_excursions.stop_before": stop_before})
+    env = marl_attn.parallel_env(sc, phase=1)
+    obs, infos = env.reset(seed=seed)
+    me, steps = Indifferent(), 0
+    while env.agents:
+        obs, _, _, _, infos = env.step({a: me.act(obs[a]) for a in env.agents})
+        steps += 1
+    env.close()
+    return steps, next(iter(infos.values()))["end"]
+
+
+def test_stopped_excursions_keep_phase_1_on_the_road():
+    # the paper's recipe: excursions at 3% of the motor steps, 3 to 8 steps long
+    plain = [_phase1_episode(None, 1000 + k) for k in range(3)]
+    stopped = [_phase1_episode(5, 1000 + k) for k in range(3)]
+    assert all(end == "off_road" for _, end in plain), plain
+    assert sum(n for n, _ in stopped) > 4 * sum(n for n, _ in plain), (plain, stopped)
+    assert sum(end == "laps" for _, end in stopped) >= 2, stopped
