@@ -73,6 +73,7 @@ from marl_attn.agents.acl_products import PRIOR_SCALINGS, LessonProducts, acl_ke
 from marl_attn.agents.files import open_agent_file, save_agent_file
 from marl_attn.agents.stop_loss import STOP_LOSSES, stop_loss
 from marl_attn.env.fusion import N_LDES, N_MOTOR, product_of_beliefs
+from marl_attn.env.infos import advisor_label
 from marl_attn.env.task import FAILURE_ENDS
 
 FORMAT = "marl_attn.acl/1"
@@ -297,7 +298,7 @@ class ACLAgent:
 
     # -- learning ------------------------------------------------------------------------
     def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
-        label = info.get("advisor_action") if info.get("motor_step") else None
+        label = advisor_label(info) if info.get("motor_step") else None
         if label is not None:
             self.label_counts[int(label)] += 1
         if self.mode == "hindsight":
@@ -312,8 +313,7 @@ class ACLAgent:
         if not info.get("motor_step"):
             return
         beliefs = np.asarray(info["lde_beliefs"], dtype=float)
-        label = info.get("advisor_action")
-        label = None if label is None else int(label)
+        label = advisor_label(info)
         sets = list(self._trace)
         self._trace.clear()
         if self.calibrating and self.config["relearn_passes"] > 0 and sets:

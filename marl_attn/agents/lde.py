@@ -16,6 +16,7 @@ import numpy as np
 
 from marl_attn.agents.learner import BayesianPartitionLearner
 from marl_attn.env.fusion import product_of_beliefs
+from marl_attn.env.infos import advisor_label
 
 N_MOTOR = 5
 ENSEMBLE_BOOST = 1.0  # the share of a lesson that is product-aware, unless the scenario says
@@ -78,7 +79,7 @@ class LDEAgent:
         if info.get("phase") == 3 and not self.learn_in_phase3:
             return
         executed = int(info["motor_action"])
-        label = info.get("advisor_action")
+        label = advisor_label(info)
         demonstrated = info.get("chosen_by") == "advisor"
         boost = self._boost(info, label)
         if boost is not None:

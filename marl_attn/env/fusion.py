@@ -30,7 +30,13 @@ def normalise_belief(agent: str, belief, high: float = np.inf) -> np.ndarray:
     Rejects a wrong shape, NaN, infinity, negative values or values above ``high`` with a
     message naming the agent; an all-zero belief means no preference and becomes uniform.
     """
-    b = np.asarray(belief, dtype=np.float64)
+    try:
+        b = np.asarray(belief)
+    except (TypeError, ValueError):
+        raise ValueError(f"{agent}: belief {belief!r} is not {N_MOTOR} numbers") from None
+    if b.dtype.kind not in "fiu":  # a string or a bool is never read as a number
+        raise ValueError(f"{agent}: belief {belief!r} holds {_kind(b)}, not numbers")
+    b = b.astype(np.float64)
     if b.shape != (N_MOTOR,):
         b = b.reshape(-1)
         if b.shape != (N_MOTOR,):
@@ -52,14 +58,22 @@ def normalise_belief(agent: str, belief, high: float = np.inf) -> np.ndarray:
 
 
 def check_expertness(agent: str, expertness) -> float:
-    """Expertness as a finite float (an error names the agent)."""
+    """Expertness as a finite float (an error names the agent; a string or a bool is not a
+    number)."""
     try:
-        (e,) = np.asarray(expertness, dtype=np.float64).reshape(-1).tolist()
+        raw = np.asarray(expertness)
     except (TypeError, ValueError):
-        e = None
-    if e is None or not np.isfinite(e):
+        raw = None
+    if raw is not None and raw.dtype.kind not in "fiu":
+        raise ValueError(f"{agent}: expertness {expertness!r} holds {_kind(raw)}, not numbers")
+    e = raw.astype(np.float64).reshape(-1).tolist() if raw is not None else []
+    if len(e) != 1 or not np.isfinite(e[0]):
         raise ValueError(f"{agent}: expertness must be one finite number, got {expertness!r}")
-    return e
+    return e[0]
+
+
+def _kind(a: np.ndarray) -> str:
+    return "bools" if a.dtype.kind == "b" else f"{a.dtype.name} values"
 
 
 def advise(advisor, truth, sensing) -> int:
@@ -140,6 +154,7 @@ class Consultations:
     ``mask()``: (12,) int8, consulting an attended LDE is masked; after all seven only motor
     actions remain. ``forced``: at the start of a decision with a gist (a sequence of LDE
     indices), only the gist's next consultation is allowed until all of it is consulted.
+    ``consulted``: the attended LDEs' ids in LDE order.
     """
 
     def __init__(self, gist=None):
@@ -151,28 +166,42 @@ class Consultations:
         self.beliefs = np.zeros((N_LDES, N_MOTOR), dtype=np.float32)
         self.attended = np.zeros(N_LDES, dtype=np.int8)
         self.count = 0
+        self.consulted: list[str] = []
+        self._mask = np.zeros(N_ACL_ACTIONS, dtype=np.int8)
         self.new_decision()
 
     def new_decision(self) -> None:
         self.beliefs[:] = 0.0
         self.attended[:] = 0
         self.count = 0
+        self.consulted = []
+        self._update_mask()
 
     @property
     def forced(self) -> bool:
         return self.count < len(self.gist)
 
-    def mask(self) -> np.ndarray:
-        m = np.zeros(N_ACL_ACTIONS, dtype=np.int8)
+    def _update_mask(self) -> None:
+        m = self._mask
         if self.forced:
+            m[:] = 0
             m[self.gist[self.count]] = 1
-            return m
+            return
         m[:N_LDES] = 1 - self.attended
         m[N_LDES:] = 1
-        return m
+
+    def mask(self) -> np.ndarray:
+        """The (12,) int8 action mask (a new array)."""
+        return self._mask.copy()
+
+    def allows(self, action: int) -> bool:
+        """Whether ACL action ``action`` (0..11) is allowed now."""
+        return bool(self._mask[action])
 
     def consult(self, lde: int, belief: np.ndarray) -> None:
         assert not self.attended[lde], "a masked consultation reached Consultations.consult"
         self.beliefs[lde] = belief
         self.attended[lde] = 1
         self.count += 1
+        self.consulted = [LDES[i] for i in range(N_LDES) if self.attended[i]]
+        self._update_mask()

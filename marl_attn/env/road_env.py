@@ -43,8 +43,39 @@ the current decision, zeros otherwise (paper eq. 6).
 ## Action Space
 | agent | space |
 |---|---|
-| LDEs, `full_observer` | `Dict(belief=Box(0, 1, (5,), float32), expertness=Box(0, inf, (1,), float32))`: a belief over the motor actions fast, left, right, medium, slow (normalised by the env) and the agent's expertness in this state |
+| LDEs, `full_observer` | `Dict(belief=Box(0, 1, (5,), float32), expertness=Box(0, 1, (1,), float32))`: a belief over the motor actions fast, left, right, medium, slow (normalised by the env) and the agent's expertness in this state |
 | `acl` | `Discrete(12)`: 0-6 consult `lde_mn` .. `lde_ir`, 7-11 the motor actions fast, left, right, medium, slow |
+
+Every Box is finite. Expertness is in [0, 1]: the project's Bayesian agents report the
+learner's E(x) = sum_j h_j(x) n_j / (n_j + n0) exp(rbar_j / r_scale), which lies in [0, 1)
+by construction (responsibilities summing to 1, each factor below 1), so it is passed as it
+is (the mapping is the identity) and max-expertness fusion compares the same numbers. A
+plugged agent with another scale maps it into [0, 1] monotonically (e.g. `1 - exp(-e)` for
+e >= 0): the max rule only compares.
+`marl_attn.wrappers.FlatView` shows every agent with plain Box or Discrete spaces (for
+SuperSuit, SB3 and other libraries that take no Dict).
+
+## Invalid actions
+`invalid_action="remap"` (the default) keeps a trainer that ignores the mask or the bounds
+running; `invalid_action="raise"` makes each case below a ValueError naming the agent.
+
+| action | `"remap"` |
+|---|---|
+| a belief value outside [0, 1], expertness outside [0, 1] | clipped into the Box (the belief then normalised) |
+| a masked ACL action at a decision's start (the gist is due) | the gist's consultation (the only allowed action) |
+| a masked ACL action later (an LDE consulted twice) | the motor action 7-11 preferred by the product of the beliefs consulted in this decision |
+
+A masked ACL action is remapped, not penalised and ignored: a second look at an LDE tells
+nothing new, and an ignored step would leave the world where it was, so a policy that keeps
+choosing it would never reach a motor step (episodes are counted in motor steps). Remapped,
+every step either adds a consultation (at most seven a decision) or moves the world. The
+step's reward is that of the executed action; infos' `acl_action` is it, and
+`invalid_actions` / `invalid_agents` count and name the agents whose action was fixed
+(a training run's metrics add `invalid_actions` per episode when there were any).
+Never fixed, an error in both modes: a malformed action (a missing key, a wrong shape, NaN
+or infinity, a string or a bool where a number is due: a string is never read as a
+number), an ACL action that is not an integer in 0..11 (`7.0` is 7; `inf`, `2.5`, `12`
+are errors).
 
 ## Phases
 1. The advisor drives (a scripted expert on ground truth by default; any callable
@@ -97,28 +128,55 @@ the road too long, or `episode.laps` laps; truncated after `episode.max_motor_st
 steps.
 
 ## Infos
-Every agent's info (one shared dict a step): `phase`, `motor_step`, `motor_action` (executed
-this step, else None), `chosen_by` (`advisor`, the winning agent, `product`, or `acl`),
-`consultations` (in the current decision; at a motor step, the decision just ended),
-`consulted`, `motor_reward`, `reward_reason`, `perceptual_cost`, `situation`, `truth`, and
-`lde_beliefs` (7 x 5: every LDE's normalised belief this step, consulted or not; for
-analysis and for training signals such as the ACL's hindsight targets or the LDEs' joint
-training: a policy that reads it to decide cheats).
+Every agent's info is one dict a step, shared by all live agents, with the same keys and one
+type per key in every step of every phase (never None; `marl_attn.env.infos.INFO_TYPES`):
+
+| key | type | value |
+|---|---|---|
+| `phase` | int | 1, 2 or 3 |
+| `motor_step` | bool | the world moved this step |
+| `motor_action` | int | the executed motor action 0..4; -1 on a reset or a consultation |
+| `motor_action_name` | str | its name; "" when none |
+| `chosen_by` | str | `advisor`, `noise`, `excursion`, the winning agent, `product`, or `acl`; "" when none |
+| `acl_action` | int | phase 3: the ACL's executed action 0..11 (after a remap); -1 otherwise |
+| `consultations` | int | in the current decision; at a motor step, the decision just ended |
+| `consulted` | list[str] | the LDEs consulted in it, in LDE order |
+| `motor_reward` | float | the motor reward; 0.0 when `motor_step` is False |
+| `reward_reason` | str | `collision`, `off_road`, `bad_view`, `speed`, `none`; "" when no motor step |
+| `perceptual_cost` | float | this step's consultation cost (0.0 else) |
+| `situation` | str | one of `marl_attn.env.SITUATIONS` |
+| `lde_beliefs` | ndarray (7, 5) float32 | every LDE's normalised belief this step, consulted or not (zeros after a reset); for analysis and training signals such as the ACL's hindsight targets or the LDEs' joint training: a policy that reads it to decide cheats |
+| `advisor_action` | int | the advisor's motor action (phase 1, labels, corrections) 0..4; -1 when none (`marl_attn.env.infos.advisor_label` reads it as an int or None) |
+| `end` | str | why the episode ended this step (`collision`, `off_road`, `laps`, `max_motor_steps`); "" |
+| `corrected` | bool | a corrector's action ran |
+| `invalid_actions` | int | actions fixed by the invalid-action policy this step |
+| `invalid_agents` | list[str] | whose |
+| `truth` | dict | the ground truth (`marl_attn.world.records.GroundTruth`'s fields) |
+
+## State
+`state()` is the global state, `state_space` its `Box(0, 1, float32)`: all six regions'
+fractions and the IR readings (32) in phases 1 and 2; in phase 3 also the ACL's decision, its
+(7, 5) consulted beliefs row by row and its 7 attended flags (74).
+
+## Seeding, reset and close
+`reset(seed=s)`: s is None (the random streams go on) or a non-negative int, as in
+Gymnasium; anything else is a ValueError. A reset in the middle of an episode is a full
+reset. After `close()`, `step()` and `state()` raise until the next `reset()`, which opens
+a new world.
 
 ## Arguments
 `parallel_env(scenario="paper", phase=1, render_mode=None, advisor=None,
-fusion="max_expertness", seed=None, overrides=None, **dotted)`: `scenario` is a bundled name,
-a YAML path or a `Scenario`; `overrides` a dict of dotted scenario fields
-(`{"camera.renderer": "pybullet"}`), also given as keywords with `__` for the dots
-(`camera__renderer="pybullet"`).
+fusion="max_expertness", seed=None, overrides=None, corrector=None, invalid_action="remap",
+**dotted)`: `scenario` is a bundled name, a YAML path or a `Scenario`; `overrides` a dict of
+dotted scenario fields (`{"camera.renderer": "pybullet"}`), also given as keywords with `__`
+for the dots (`camera__renderer="pybullet"`); `invalid_action` `"remap"` or `"raise"` (see
+Invalid actions).
 
 ## Version History
-- v0: initial release.
+- v0: initial release; finite expertness Box [0, 1], the invalid-action policy, `state_space`, typed infos.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 from gymnasium.utils import EzPickle
@@ -126,21 +184,23 @@ from pettingzoo import ParallelEnv
 
 import marl_attn.env.fusion as fz
 from marl_attn.advisors.excursions import Excursions
-from marl_attn.env.actions import check_actions
-from marl_attn.env.spaces import AGENTS, action_space, full_observation, lde_observation
+from marl_attn.env.actions import check_actions, check_invalid_action, check_phase, check_seed
+from marl_attn.env.infos import NO_ACTION, TruthCache
+from marl_attn.env.motor import correct, drive
+from marl_attn.env.spaces import AGENTS, action_space, observe, sensing_vector, state_space
 from marl_attn.env.spaces import observation_space as _observation_space
 from marl_attn.env.task import LDES, EpisodeEnd, Task
 from marl_attn.scenario import Scenario, load_scenario
 from marl_attn.world.epuck import MOTOR_ACTIONS
-from marl_attn.world.records import GroundTruth
 
-_TRUTH_FIELDS = tuple(f.name for f in dataclasses.fields(GroundTruth))
 PHASE_AGENTS = {
     1: (*LDES, "full_observer"),
     2: (*LDES, "full_observer"),
     3: (*LDES, "acl"),
 }
 FUSION_RULES = ("max_expertness", "product")
+_NO_BELIEFS = np.zeros((fz.N_LDES, fz.N_MOTOR), dtype=np.float32)
+_NO_BELIEFS.flags.writeable = False
 
 
 class RoadParallelEnv(ParallelEnv, EzPickle):
@@ -163,16 +223,17 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         seed: int | None = None,
         overrides: dict | None = None,
         corrector=None,
+        invalid_action: str = "remap",
         **dotted,
     ):
         EzPickle.__init__(
             self, scenario, phase, render_mode, advisor, fusion, seed, overrides, corrector,
-            **dotted,
+            invalid_action, **dotted,
         )  # fmt: skip
         ov = dict(overrides or {})
         ov.update({k.replace("__", "."): v for k, v in dotted.items()})
         self.scenario = load_scenario(scenario, **ov)
-        self.phase = _check_phase(phase)
+        self.phase = check_phase(phase)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} is not one of {self.metadata['render_modes']}"
@@ -184,6 +245,8 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
                 f"({', '.join((*LDES, 'full_observer'))})"
             )
         self.fusion = fusion
+        #: ``"remap"`` or ``"raise"``: what an action outside its space or mask gets
+        self.invalid_action = check_invalid_action(invalid_action)
         self.possible_agents = list(PHASE_AGENTS[self.phase])
         self.agents: list[str] = []
         self.task = Task(self.scenario)
@@ -191,16 +254,21 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         gist = self.scenario.perception.gist_ldes
         self.consultations = fz.Consultations([LDES.index(g) for g in gist])
         fo_ir = self.scenario.perception.full_observer_ir
+        self._fo_ir = fo_ir
         self._obs_spaces = {a: _observation_space(a, fo_ir) for a in AGENTS}
         self._act_spaces = {a: action_space(a) for a in AGENTS}
+        self._state_spaces = {p: state_space(p) for p in PHASE_AGENTS}
         self._advisor = advisor
         self._corrector = corrector
         self.correction_probability = 1.0  # the chance that the corrector is asked, a step
-        self._seed = self.scenario.seed if seed is None else seed
+        self._seed = self.scenario.seed if seed is None else check_seed(seed)
         self._world = None
+        self._closed = False
         self._renderer = None
-        self._lde_beliefs = None
-        self._advice = None
+        self._lde_beliefs = _NO_BELIEFS
+        self._advice = NO_ACTION
+        self._truth = TruthCache(self.task)
+        self._sensing: tuple = (None, None)
         self.advisor_noise = self.scenario.phases.advisor_noise
         #: phase 1's held wrong actions (None: none; evaluation sets None)
         self.excursions = Excursions.from_settings(self.scenario.phases.advisor_excursions)
@@ -221,6 +289,11 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
             return self._act_spaces[agent]
         except KeyError:
             raise KeyError(f"unknown agent {agent!r}; agents are {', '.join(AGENTS)}") from None
+
+    @property
+    def state_space(self):
+        """The space of :meth:`state` in the current phase (the same object every call)."""
+        return self._state_spaces[self.phase]
 
     # -- the world, connected lazily (so the env pickles and copies) ---------------------
     @property
@@ -264,13 +337,21 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
 
     # -- episode -----------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode (a full reset, also in the middle of one): ``seed`` None or a
+        non-negative int; ``options={"phase": p}`` switches the phase."""
+        seed = check_seed(seed)
+        phase = self.phase
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
         if options and "phase" in options:
-            self.phase = _check_phase(options["phase"])
-            self.possible_agents = list(PHASE_AGENTS[self.phase])
+            phase = check_phase(options["phase"])
+        self.phase = phase
+        self.possible_agents = list(PHASE_AGENTS[phase])
+        self._closed = False
         sensing = self.world.reset(seed)
         if seed is not None:
             self._noise_rng = np.random.default_rng([seed, 1])
-        self._advice = None
+        self._advice = NO_ACTION
         if self.excursions is not None:
             self.excursions.reset()
         for helper in (self.advisor, self.corrector):
@@ -278,172 +359,131 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
                 helper.reset()
         self.ends.reset()
         self.consultations.new_decision()
-        self.agents = list(PHASE_AGENTS[self.phase])
+        self.agents = list(PHASE_AGENTS[phase])
+        self._live = frozenset(self.agents)
         self._deciders = [a for a in self.agents if a != "acl"]
-        self._lde_beliefs = None
-        info = self._info(
-            motor_step=False, motor_action=None, chosen_by=None, reward=None, cost=0.0
-        )
-        return self._observations(sensing), {a: info for a in self.agents}
+        self._lde_beliefs = _NO_BELIEFS
+        info = self._info(False, NO_ACTION, "", None, 0.0, NO_ACTION, [])
+        return self._observe(sensing), dict.fromkeys(self.agents, info)
 
     def step(self, actions: dict):
+        if self._closed:
+            raise RuntimeError("step() after close(): call reset() first (it opens a new world)")
         if not self.agents:
             raise RuntimeError("step() after the episode ended: call reset() first")
-        decisions = check_actions(self, actions)
-        self._lde_beliefs = np.stack([decisions[a][0] for a in LDES]).astype(np.float32)
+        checked = check_actions(self, actions)
+        self._lde_beliefs = checked.beliefs[: fz.N_LDES].astype(np.float32)
         if self.phase == 3:
-            return self._step_acl(int(actions["acl"]), decisions)
-        return self._step_motor(decisions)
+            return self._step_acl(checked)
+        return self._step_motor(checked)
 
-    def _step_motor(self, decisions):
+    def _step_motor(self, checked):
         w = self.world
-        self._advice = None
+        self._advice = NO_ACTION
         if self.phase == 1:
-            motor = self._advice = fz.advise(self.advisor, w.truth, w.sensing)
-            chosen_by = "advisor"
-            held = None
-            if self.excursions is not None:
-                t = w.truth
-                held = self.excursions.step(
-                    self._advice, self._noise_rng, t.nearest_obstacle_gap, t.nearest_obstacle_side
-                )
-            if held is not None:
-                motor = held
-                chosen_by = "excursion" if motor != self._advice else "advisor"
-            elif self.advisor_noise > 0 and self._noise_rng.random() < self.advisor_noise:
-                # A perturbation: the robot leaves the advisor's path and the advisor's
-                # labels show how to come back (the learners see infos' advisor_action).
-                motor = int(self._noise_rng.integers(fz.N_MOTOR))
-                chosen_by = "noise" if motor != self._advice else "advisor"
+            motor, chosen_by = drive(self, w)
         elif self.fusion == "max_expertness":
-            motor, chosen_by = fz.max_expertness(decisions)
+            motor, chosen_by = fz.max_expertness(checked.decisions)
         elif self.fusion == "product":
-            motor, chosen_by = fz.fuse_product(decisions)
+            motor, chosen_by = fz.fuse_product(checked.decisions)
         else:
-            motor, chosen_by = fz.single_agent(decisions, self.fusion)
-        return self._move(motor, chosen_by, acl=False)
+            motor, chosen_by = fz.single_agent(checked.decisions, self.fusion)
+        return self._move(motor, chosen_by, checked)
 
-    def _step_acl(self, a: int, decisions):
+    def _step_acl(self, checked):
+        a = checked.acl
         c = self.consultations
         if a >= fz.N_LDES:
-            return self._move(a - fz.N_LDES, "acl", acl=True)
+            return self._move(a - fz.N_LDES, "acl", checked)
         gist_free = c.forced and not self.scenario.perception.gist_charged
         cost = 0.0 if gist_free else self.task.perceptual_cost(a)
-        c.consult(a, decisions[LDES[a]][0])
+        c.consult(a, checked.beliefs[a])
         w = self.world
         sensing = w.sensing
         if self.scenario.perception.latency > 0:
             sensing = w.hold(self.scenario.perception.latency)
-        info = self._info(
-            motor_step=False, motor_action=None, chosen_by=None, reward=None, cost=cost
-        )
-        rewards = {agent: 0.0 for agent in self.agents}
+        info = self._info(False, NO_ACTION, "", None, cost, a, checked.fixed)
+        rewards = dict.fromkeys(self.agents, 0.0)
         rewards["acl"] = cost
         return self._finish(sensing, rewards, False, False, info)
 
-    def _correct(self, motor: int, chosen_by: str) -> tuple[int, str, bool]:
-        """Phases 2 and 3: the corrector may offer an action in place of ``motor``."""
-        if self.phase == 1:
-            return motor, chosen_by, False
-        self._advice = None
-        w = self.world
-        if self.phase in self.advisor_labels:  # DAgger: a label of the state, not a drive
-            self._advice = fz.advise(self.advisor, w.truth, w.sensing)
-        if self.corrector is None:
-            return motor, chosen_by, False
-        p = self.correction_probability
-        if p <= 0.0 or (p < 1.0 and self._noise_rng.random() >= p):
-            return motor, chosen_by, False
-        offer = self.corrector(w.truth, w.sensing, motor)
-        if offer is None:
-            return motor, chosen_by, False
-        name = getattr(self.corrector, "name", type(self.corrector).__name__)
-        if isinstance(offer, bool) or not isinstance(offer, int | np.integer):
-            raise ValueError(f"corrector {name} offered {offer!r}, not a motor action 0..4")
-        if not 0 <= int(offer) < fz.N_MOTOR:
-            raise ValueError(f"corrector {name} offered {offer!r}, not a motor action 0..4")
-        self._advice = int(offer)
-        return int(offer), "advisor", True
-
-    def _move(self, motor: int, chosen_by: str, acl: bool):
-        motor, chosen_by, corrected = self._correct(motor, chosen_by)
+    def _move(self, motor: int, chosen_by: str, checked):
+        motor, chosen_by, corrected = correct(self, motor, chosen_by)
         w = self.world
         sensing = w.step(motor)
         r = self.task.motor_reward(w.truth, sensing.regions)
         terminated, truncated, why = self.ends.update(w.truth)
-        info = self._info(
-            motor_step=True, motor_action=motor, chosen_by=chosen_by, reward=r, cost=0.0
-        )
+        info = self._info(True, motor, chosen_by, r, 0.0, checked.acl, checked.fixed)
         info["end"] = why
         info["corrected"] = corrected
-        if acl:
+        if self.phase == 3:
             self.consultations.new_decision()
-        rewards = {agent: r.value for agent in self.agents}
+        rewards = dict.fromkeys(self.agents, r.value)
         return self._finish(sensing, rewards, terminated, truncated, info)
 
     def _finish(self, sensing, rewards, terminated, truncated, info):
-        obs = self._observations(sensing)
+        obs = self._observe(sensing)
         agents = self.agents
-        terms = {a: terminated for a in agents}
-        truncs = {a: truncated for a in agents}
-        infos = {a: info for a in agents}
+        terms = dict.fromkeys(agents, terminated)
+        truncs = dict.fromkeys(agents, truncated)
+        infos = dict.fromkeys(agents, info)
         if terminated or truncated:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terms, truncs, infos
 
-    # -- observations, infos, checks -----------------------------------------------------
-    def _observations(self, sensing) -> dict:
-        regions, ir = sensing.regions, sensing.ir
-        obs = {}
-        for agent in self.agents:
-            if agent == "acl":
-                c = self.consultations
-                obs[agent] = {
-                    "observation": c.beliefs.copy(),
-                    "attended": c.attended.copy(),
-                    "action_mask": c.mask(),
-                }
-            elif agent == "full_observer":
-                obs[agent] = full_observation(
-                    regions, ir, self.scenario.perception.full_observer_ir
-                )
-            else:
-                obs[agent] = lde_observation(LDES.index(agent), regions, ir)
-        return obs
+    # -- observations, infos -------------------------------------------------------------
+    def _observe(self, sensing) -> dict:
+        """Every live agent's observation; the sensing is converted once per world step."""
+        if self._sensing[0] is not sensing:  # the world makes a new record every period
+            self._sensing = (sensing, sensing_vector(sensing))
+        return observe(self.agents, self._sensing[1].copy(), self.consultations, self._fo_ir)
 
-    def _info(self, motor_step, motor_action, chosen_by, reward, cost) -> dict:
-        w = self.world
+    def _info(self, motor_step, motor_action, chosen_by, reward, cost, acl, fixed) -> dict:
         c = self.consultations
+        truth, situation = self._truth(self.world.truth)
         info = {
             "phase": self.phase,
             "motor_step": motor_step,
             "motor_action": motor_action,
-            "motor_action_name": None if motor_action is None else MOTOR_ACTIONS[motor_action],
+            "motor_action_name": MOTOR_ACTIONS[motor_action] if motor_action >= 0 else "",
             "chosen_by": chosen_by,
+            "acl_action": acl,
             "consultations": c.count if self.phase == 3 else 0,
-            "consulted": [LDES[i] for i in np.flatnonzero(c.attended)],
-            "motor_reward": None if reward is None else reward.value,
-            "reward_reason": None if reward is None else reward.reason,
-            "perceptual_cost": cost,
-            "situation": self.task.situation(w.truth),
+            "consulted": list(c.consulted),
+            "motor_reward": 0.0 if reward is None else float(reward.value),
+            "reward_reason": "" if reward is None else reward.reason,
+            "perceptual_cost": float(cost),
+            "situation": situation,
             "lde_beliefs": self._lde_beliefs,
-            "advisor_action": self._advice if motor_step else None,
-            "truth": _truth_dict(w.truth),
+            "advisor_action": self._advice if motor_step else NO_ACTION,
+            "end": "",
+            "corrected": False,
+            "invalid_actions": len(fixed),
+            "invalid_agents": list(fixed),
+            "truth": truth,
         }
         self.last_info = info
         return info
 
     # -- state, rendering, lifetime ------------------------------------------------------
     def state(self) -> np.ndarray:
-        """The global state: all six regions' fractions and the IR readings (32,)."""
+        """The global state (see State in the module docstring): (32,) or, in phase 3, (74,)."""
+        if self._closed:
+            raise RuntimeError("state() after close(): call reset() first")
         s = self.world.sensing
-        return full_observation(s.regions, s.ir, True)
+        parts = [s.regions.reshape(-1), s.ir]
+        if self.phase == 3:
+            c = self.consultations
+            parts += [c.beliefs.reshape(-1), c.attended]
+        return np.concatenate(parts).astype(np.float32)
 
     def render(self):
         if self.render_mode is None:
             return None
+        if self._closed:
+            raise RuntimeError("render() after close(): call reset() first")
         from marl_attn.env.render import follow_in_gui, render_frame
 
         if self.render_mode == "human":
@@ -452,17 +492,9 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         return render_frame(self, self.world)
 
     def close(self):
+        """Disconnect the world; ``step()`` raises until the next ``reset()``."""
         if self._world is not None:
             self._world.close()
             self._world = None
-
-
-def _truth_dict(truth) -> dict:
-    """The ground truth as a plain dict (``dataclasses.asdict`` deep-copies and is slow)."""
-    return {name: getattr(truth, name) for name in _TRUTH_FIELDS}
-
-
-def _check_phase(phase) -> int:
-    if phase not in (1, 2, 3) or isinstance(phase, bool):
-        raise ValueError(f"phase must be 1, 2 or 3, got {phase!r}")
-    return int(phase)
+        self._closed = True
+        self.agents = []

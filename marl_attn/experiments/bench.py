@@ -115,78 +115,229 @@ def bench_world(scenario: str = "paper", steps: int = 2000) -> dict:
     return result
 
 
-def _fixed_actions(env, rng) -> dict:
+#: episode fields that let one drive run for every timed step
+LONG = {
+    "episode.laps": 0,
+    "episode.terminate_on_collision": False,
+    "episode.max_off_road_steps": 10**9,
+    "episode.max_motor_steps": 10**9,
+    **FIXED_START,
+}
+
+
+class _TimedAdvisor:
+    """An advisor whose calls are timed (CPU time of the thread), for the env benchmark."""
+
+    def __init__(self, advisor):
+        self.advisor, self.seconds, self.calls = advisor, 0.0, 0
+        self.name = getattr(advisor, "name", type(advisor).__name__)
+
+    def __call__(self, truth, sensing):
+        t0 = time.thread_time()
+        a = self.advisor(truth, sensing)
+        self.seconds += time.thread_time() - t0
+        self.calls += 1
+        return a
+
+    def reset(self):
+        if hasattr(self.advisor, "reset"):
+            self.advisor.reset()
+
+
+def _decision(pref: int, expertness: float):
     import numpy as np
 
-    out = {}
-    for agent in env.agents:
-        if agent != "acl":
-            b = rng.random(5).astype(np.float32)
-            out[agent] = {"belief": b / b.sum(), "expertness": rng.random(1).astype(np.float32)}
-    return out
+    b = np.full(5, 0.05, dtype=np.float32)
+    b[pref] = 0.8
+    return {"belief": b, "expertness": np.array([expertness], dtype=np.float32)}
 
 
-def bench_env(scenario: str = "paper", steps: int = 2000) -> dict:
-    """Time the env's own cost over World.step: phase 2 (fusion of 8 decisions) and phase 3
-    (ACL decisions: the gist, one more consultation, a motor action), with fixed agent actions
-    so that no learner is timed. Prints a table and one JSON line; returns the numbers."""
-    import numpy as np
+def _timed(env, plan: list, seed: int = 0) -> float:
+    """CPU seconds of the thread for ``env.step`` over ``plan`` (a list of action dicts)
+    after ``reset(seed)``."""
+    env.reset(seed=seed)
+    t0 = time.thread_time()
+    for acts in plan:
+        env.step(acts)
+    return time.thread_time() - t0
 
+
+def _world_seconds(world, motor: list, seed: int = 0) -> float:
+    world.reset(seed)
+    t0 = time.thread_time()
+    for a in motor:
+        world.step(a)
+    return time.thread_time() - t0
+
+
+def _acl_plan(env, motor: list, looks: int) -> tuple[list, list]:
+    """Phase-3 actions: per motor step the gist's consultations, then others up to
+    ``looks`` consultations in all (IR first, then the LDEs in order), then motor action
+    7 + ``motor[k]``; the LDEs prefer that action. (the plan, the ACL's actions of one
+    decision without the motor action)"""
+    from marl_attn.env.task import LDES
+
+    gist = [LDES.index(g) for g in env.scenario.perception.gist_ldes]
+    free = [i for i in (6, *range(6)) if i not in gist]
+    looks_of = (gist + free)[: max(looks, len(gist))]
+    plan = []
+    for m in motor:
+        lde = {a: _decision(m, 0.5) for a in LDES}
+        plan += [{**lde, "acl": i} for i in looks_of] + [{**lde, "acl": 7 + m}]
+    return plan, looks_of
+
+
+def bench_env(scenario: str = "paper", steps: int = 2000, repeats: int = 3) -> dict:
+    """Time the env against World.step on one drive, in one run: phase 1 (the scenario's
+    advisor drives, every agent given a valid action), phase 2 (max-expertness fusion of 8
+    decisions) and phase 3 (a motor step of 3 decision steps: the gist and one more
+    consultation, or the gist's two, then the motor action). Every phase drives the same
+    motor actions (the advisor's of phase 1, with its noise and excursions), and World.step
+    is timed replaying them, so each ratio compares the same road. The advisor's own time
+    (its drive in phase 1, its labels in phases listed in ``phases.advisor_labels``) is
+    reported apart. Times are CPU time of the benchmark's thread, the minimum of ``repeats``
+    passes. Prints a table and one JSON line; returns the numbers."""
+    import marl_attn
+    from marl_attn.env.task import LDES
+
+    _one_core()
+    env = marl_attn.parallel_env(scenario, phase=1, overrides=LONG)
+    try:
+        env.reset(seed=0)
+        timed = _TimedAdvisor(env.advisor)
+        env.advisor = timed
+        valid = {a: _decision(0, 0.5) for a in env.agents}
+        motor = []
+        env.reset(seed=0)
+        for _ in range(steps):  # the drive every phase follows
+            motor.append(env.step(valid)[4]["lde_mn"]["motor_action"])
+        world = env.world
+        best: dict = {}
+
+        def keep(name, seconds, n):
+            best[name] = min(best.get(name, float("inf")), seconds / n * 1e3)
+
+        plan3, looks = _acl_plan(env, motor, 2)
+        for _ in range(repeats):
+            env.reset(seed=0, options={"phase": 1})
+            timed.seconds = 0.0
+            keep("phase1", _timed(env, [valid] * steps), steps)
+            keep("phase1_advisor", timed.seconds, steps)
+            keep("world", _world_seconds(world, motor), steps)
+            env.reset(seed=0, options={"phase": 2})
+            plan2 = [{**{a: _decision(0, 0.1) for a in env.agents}, "lde_mn": _decision(m, 0.9)}
+                     for m in motor]  # fmt: skip
+            keep("phase2", _timed(env, plan2), steps)
+            env.reset(seed=0, options={"phase": 3})
+            timed.seconds = 0.0
+            keep("phase3", _timed(env, plan3), steps)
+            keep("phase3_advisor", timed.seconds, steps)
+            end3 = env.world.truth
+            _world_seconds(world, motor)
+            same = (end3.x, end3.y) == (world.truth.x, world.truth.y)
+            assert same, "phase 3 did not follow the drive of phase 1"
+        truth = env.world.truth
+    finally:
+        env.close()
+    w = best["world"]
+    result = {
+        "scenario": scenario, "steps": steps, "clock": "thread CPU time",
+        "laps": round(truth.laps, 3),
+        "world_ms_per_step": round(w, 4),
+        "phase1_ms_per_step": round(best["phase1"], 4),
+        "phase1_advisor_ms_per_step": round(best["phase1_advisor"], 4),
+        "phase1_over_world": round(best["phase1"] / w, 3),
+        "phase1_env_own_over_world": round((best["phase1"] - best["phase1_advisor"]) / w, 3),
+        "phase2_ms_per_step": round(best["phase2"], 4),
+        "phase2_over_world": round(best["phase2"] / w, 3),
+        "phase3_consultations_per_motor_step": len(looks),
+        "phase3_consulted": [LDES[i] for i in looks],
+        "phase3_ms_per_motor_step": round(best["phase3"], 4),
+        "phase3_advisor_ms_per_motor_step": round(best["phase3_advisor"], 4),
+        "phase3_motor_over_world": round(best["phase3"] / w, 3),
+        "phase3_env_own_over_world": round((best["phase3"] - best["phase3_advisor"]) / w, 3),
+    }  # fmt: skip
+    print(f"scenario {scenario}: World.step {w:.3f} ms (CPU time, the drive of phase 1 replayed)")
+    for k, name in ((1, "phase 1 step"), (2, "phase 2 step"), (3, "phase 3 motor step")):
+        ms = result[f"phase{k}_ms_per_step" if k < 3 else "phase3_ms_per_motor_step"]
+        adv = result.get(f"phase{k}_advisor_ms_per_step", result.get(
+            "phase3_advisor_ms_per_motor_step" if k == 3 else "", 0.0))  # fmt: skip
+        print(f"  {name:19s} {ms:7.3f} ms = {ms / w:5.2f} x World.step (the advisor's "
+              f"{adv:.3f} ms; without it {(ms - adv) / w:5.2f} x)")  # fmt: skip
+    print(json.dumps(result))
+    return result
+
+
+def bench_consultations(scenario: str = "paper", steps: int = 500, repeats: int = 3) -> dict:
+    """A phase-3 motor step (ms, CPU time) against the consultations made before it, 1..7,
+    on the drive of phase 1; the advisor's labels are off, so only the env is timed."""
     import marl_attn
 
     _one_core()
-    long = {
-        "episode.laps": 0,
-        "episode.terminate_on_collision": False,
-        "episode.max_off_road_steps": 10**9,
-        "episode.max_motor_steps": 10**9,
-        **FIXED_START,
-    }
-    rng = np.random.default_rng(0)
-    result: dict = {"scenario": scenario, "steps": steps}
-    env = marl_attn.parallel_env(scenario, phase=2, fusion="product", overrides=long)
+    env = marl_attn.parallel_env(
+        scenario, phase=1, overrides={**LONG, "phases.advisor_labels": []}
+    )
     try:
         env.reset(seed=0)
-        acts = _fixed_actions(env, rng)
-        for _ in range(20):
-            env.step(acts)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            env.step(acts)
-        phase2 = (time.perf_counter() - t0) / steps
-        world = env.world
-        world.reset()
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            world.step(0)
-        world_step = (time.perf_counter() - t0) / steps
+        valid = {a: _decision(0, 0.5) for a in env.agents}
+        motor = [env.step(valid)[4]["lde_mn"]["motor_action"] for _ in range(steps)]
+        world = min(_world_seconds(env.world, motor) for _ in range(repeats)) / steps * 1e3
         env.reset(seed=0, options={"phase": 3})
-        acts = _fixed_actions(env, rng)
-        plan = [0, 6, 7]  # the gist (MN), IR, then fast
-        t0 = time.perf_counter()
-        for k in range(steps):
-            env.step({**acts, "acl": plan[k % 3]})
-        phase3 = (time.perf_counter() - t0) / steps
+        rows = {}
+        for k in range(1, 8):
+            plan, _ = _acl_plan(env, motor, k)
+            ms = min(_timed(env, plan) for _ in range(repeats)) / steps * 1e3
+            rows[k] = round(ms, 4)
     finally:
         env.close()
-    result.update(
-        world_ms_per_step=round(world_step * 1e3, 4),
-        phase2_ms_per_step=round(phase2 * 1e3, 4),
-        phase2_env_overhead_ms=round((phase2 - world_step) * 1e3, 4),
-        phase3_ms_per_decision_step=round(phase3 * 1e3, 4),
-        phase3_ms_per_motor_step=round(phase3 * 3e3, 4),
-        phase3_env_overhead_ms_per_motor_step=round((3 * phase3 - world_step) * 1e3, 4),
-    )
-    print(f"scenario {scenario}: World.step {result['world_ms_per_step']:.3f} ms")
-    print(
-        f"  phase 2 env.step {result['phase2_ms_per_step']:.3f} ms "
-        f"(env's own {result['phase2_env_overhead_ms']:.3f} ms)"
-    )
-    print(
-        f"  phase 3 env.step {result['phase3_ms_per_decision_step']:.3f} ms a decision step, "
-        f"{result['phase3_ms_per_motor_step']:.3f} ms a motor step of 3 decision steps "
-        f"(env's own {result['phase3_env_overhead_ms_per_motor_step']:.3f} ms)"
-    )
+    result = {"scenario": scenario, "world_ms_per_step": round(world, 4),
+              "motor_step_ms_by_consultations": rows}  # fmt: skip
+    print(f"scenario {scenario}: World.step {world:.3f} ms")
+    for k, ms in rows.items():
+        print(f"  {k} consultations: {ms:.3f} ms a motor step ({ms / world:.2f} x)")
+    print(json.dumps(result))
+    return result
+
+
+def bench_growth(scenario: str = "paper", steps: int = 1000) -> dict:
+    """World.step (ms, CPU time) against the number of other robots (2, 8, 32, spread along
+    both lanes) and the camera's size (52 x 39 to 208 x 156, the near/far row scaled), on
+    the fast path, the lane keeper driving. Prints a table and one JSON line."""
+    from marl_attn.scenario import load_scenario
+    from marl_attn.world.world import World
+
+    _one_core()
+    base = load_scenario(scenario)
+    result: dict = {"scenario": scenario, "obstacles": {}, "camera": {}}
+
+    def world_ms(**fields) -> float:
+        world = World(load_scenario(scenario, **fields, **FIXED_START))
+        try:
+            return round(min(_time_steps(world, steps) for _ in range(2)) * 1e3, 4)
+        finally:
+            world.close()
+
+    world = World(base)
+    length = world.track.length
+    world.close()
+    for n in (2, 8, 32):
+        obstacles = [
+            {"arc_length": round(length * (k + 0.5) / n, 3), "lane": k % 2, "speed": 0.02}
+            for k in range(n)
+        ]
+        result["obstacles"][n] = world_ms(obstacles=obstacles)
+    cam = base.camera
+    for scale in (1, 2, 4):
+        size = f"{cam.width * scale}x{cam.height * scale}"
+        result["camera"][size] = world_ms(**{
+            "camera.width": cam.width * scale, "camera.height": cam.height * scale,
+            "camera.near_far_row": cam.near_far_row * scale,
+        })  # fmt: skip
+    print(f"scenario {scenario}: World.step, fast path, lane keeper driving")
+    for n, ms in result["obstacles"].items():
+        print(f"  {n:3d} other robots: {ms:.3f} ms")
+    for size, ms in result["camera"].items():
+        print(f"  camera {size:8s}: {ms:.3f} ms")
     print(json.dumps(result))
     return result
 
@@ -272,4 +423,11 @@ def bench_learner(scenario: str = "paper", steps: int = 2000) -> dict:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    bench_world()
+    import sys
+
+    names = {"world": bench_world, "env": bench_env, "learner": bench_learner,
+             "consultations": bench_consultations, "growth": bench_growth}  # fmt: skip
+    what = sys.argv[1] if len(sys.argv) > 1 else "world"
+    if what not in names:
+        raise SystemExit(f"usage: python -m marl_attn.experiments.bench [{'|'.join(names)}]")
+    names[what]()

@@ -33,6 +33,9 @@ class EpisodeStats:
     collisions: int = 0
     off_road_steps: int = 0
     interventions: int = 0  # motor steps the corrector took over
+    #: actions the env's invalid-action policy fixed (remapped or clipped; infos'
+    #: ``invalid_actions``); in ``to_json`` only when there were any
+    invalid_actions: int = 0
     end: str = ""
     end_situation: str = ""  # the situation at the last motor step
     histogram: list[int] = field(default_factory=lambda: [0] * HIST_BINS)
@@ -58,6 +61,8 @@ class EpisodeStats:
 
     def to_json(self) -> dict:
         d = asdict(self)
+        if not self.invalid_actions:  # a run without any keeps its metrics lines as they were
+            del d["invalid_actions"]
         d["total"] = self.total
         d.update(self.per_step())
         return d
@@ -93,6 +98,7 @@ def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
         actions = {a: agents[a].act(obs[a], prev[a]) for a in live}
         nobs, rewards, terms, truncs, infos = env.step(actions)
         info = infos[live[0]]
+        stats.invalid_actions += info.get("invalid_actions", 0)
         if learn:
             learners = live if learn is True else [a for a in live if a in learn]
             args = {a: (obs[a], actions[a], rewards[a], nobs[a], terms[a], truncs[a], infos[a])
@@ -104,7 +110,7 @@ def run_episode(env, agents: dict, seed: int, learn=True, phase=None,
                     agents[a].learn(*call)
         stats.decision_steps += 1
         if env.phase == 3 and "acl" in actions:
-            act = int(actions["acl"])
+            act = int(info.get("acl_action", actions["acl"]))  # executed (a masked one remapped)
             if decision_situation is None:
                 decision_situation = info["situation"]
             if act < len(LDES):
@@ -177,6 +183,7 @@ def summarise(episodes: list[EpisodeStats]) -> dict:
         "off_road_steps_per_episode": float(np.mean([e.off_road_steps for e in episodes])),
         "interventions_per_episode": float(np.mean([e.interventions for e in episodes])),
         "histogram": hist.astype(int).tolist(),
+        **_invalid(episodes),
         # how the episodes ended, and in which situation (end -> situation -> episodes)
         "ends": {end: sum(e.end == end for e in episodes) for end in
                  sorted({e.end for e in episodes})},  # fmt: skip
@@ -186,3 +193,8 @@ def summarise(episodes: list[EpisodeStats]) -> dict:
         "situations": merge_tables([{"all": e.situations} for e in episodes]).get("all", {}),
     }
 
+
+def _invalid(episodes: list[EpisodeStats]) -> dict:
+    """``invalid_actions_per_episode`` when the env fixed any action, else nothing."""
+    n = sum(e.invalid_actions for e in episodes)
+    return {"invalid_actions_per_episode": n / len(episodes)} if n else {}

@@ -1,5 +1,5 @@
-"""The PettingZoo env in numbers: PettingZoo's API tests on every phase and bundled scenario,
-determinism, the three phases' semantics, errors that name the agent and its space, episode
+"""The PettingZoo env in numbers (PettingZoo's checkers: test_checkers.py): determinism,
+the three phases' semantics, errors that name the agent and its space, episode
 ends, phase switching on reset, pickling, rgb_array frames and the human GUI under Xvfb.
 
 Random agents' episodes are made to last the API tests' 500 cycles with overrides (no laps,
@@ -17,19 +17,16 @@ import subprocess
 import sys
 import textwrap
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from gui_helpers import start_xvfb, stop
-from pettingzoo.test import api_test, parallel_api_test, render_test
 from pinned import GIST_KW, START_KW
 
 import marl_attn
-from marl_attn.env.render import HEIGHT, INSET_SCALE, WIDTH, camera_inset
+from marl_attn.env.render import INSET_SCALE, WIDTH, camera_inset
 from marl_attn.env.task import LDES
-from marl_attn.scenario import bundled_scenarios
 from marl_attn.world.epuck import WHEEL_RADIUS
 from marl_attn.world.palette import COLOURS, ROAD
 
@@ -46,7 +43,6 @@ CONSULT = {lde: i for i, lde in enumerate(LDES)}  # ACL action of consulting an 
 MOTOR = 7  # ACL action of motor action k is MOTOR + k
 GIST_ONLY = [1] + [0] * 11
 V_FAST = WHEEL_RADIUS * 6.28  # [m/s] of the fast action
-BAD_WARNINGS = ("Live agent was not given", "was dead last turn")
 REPO = Path(__file__).resolve().parents[2]
 
 
@@ -83,12 +79,6 @@ def random_actions(env, obs) -> dict:
     return out
 
 
-def bad_warnings(caught) -> dict[str, int]:
-    """The API tests' warnings of agents missing from (or extra in) a step's dicts, counted."""
-    msgs = [str(w.message) for w in caught if any(b in str(w.message) for b in BAD_WARNINGS)]
-    return {m: msgs.count(m) for m in sorted(set(msgs))}
-
-
 def first_difference(a, b, path="") -> str | None:
     """Where two nested observations / infos differ (None if they are equal)."""
     if isinstance(a, dict) or isinstance(b, dict):
@@ -117,70 +107,6 @@ def first_difference(a, b, path="") -> str | None:
 
 def truth_of(infos) -> dict:
     return next(iter(infos.values()))["truth"]
-
-
-# -- 1. PettingZoo's API tests ---------------------------------------------------------------
-def test_bundled_scenarios_are_the_three():
-    assert set(SCENARIOS) <= set(bundled_scenarios()), f"bundled: {bundled_scenarios()}"
-
-
-@pytest.mark.parametrize("scenario", SCENARIOS)
-@pytest.mark.parametrize("phase", [1, 2, 3])
-def test_parallel_api(phase, scenario):
-    env = marl_attn.parallel_env(scenario, phase=phase, **LONG)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        parallel_api_test(env, num_cycles=500)
-    assert not bad_warnings(caught), f"phase {phase} {scenario}: {bad_warnings(caught)}"
-    want = 8
-    assert len(env.agents) == want, (
-        f"phase {phase} {scenario}: {len(env.agents)} live agents after 500 cycles, expected "
-        f"{want} (the episode must last the 500 cycles)"
-    )
-    steps = env.world.truth.steps
-    if phase < 3:
-        assert steps == 500, f"phase {phase}: {steps} motor steps in 500 cycles, expected 500"
-    else:
-        assert 0 < steps < 500, f"phase 3: {steps} motor steps in 500 decision steps"
-    env.close()
-
-
-@pytest.mark.parametrize("phase", [1, 2, 3])
-def test_aec_api(phase):
-    env = marl_attn.env("paper", phase=phase, **LONG)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        api_test(env, num_cycles=500)
-    assert not bad_warnings(caught), f"AEC phase {phase}: {bad_warnings(caught)}"
-    assert env.unwrapped.phase == phase, f"phase {env.unwrapped.phase}, expected {phase}"
-    env.close()
-
-
-@pytest.mark.parametrize("phase", [1, 3])
-def test_render_test_rgb_array(phase):
-    built = []
-
-    def env_fn(render_mode=None):
-        env = marl_attn.env("paper", phase=phase, render_mode=render_mode, **LONG)
-        if render_mode == "human":
-            # render_test reads the render modes from this env only: test rgb_array here and
-            # the GUI under Xvfb (test_human_render_under_xvfb).
-            env.metadata = {**env.metadata, "render_modes": ["rgb_array"]}
-        built.append((render_mode, env))
-        return env
-
-    shapes = []
-
-    def frame_ok(res):
-        shapes.append(res.shape)
-        return res.shape == (HEIGHT, WIDTH, 3) and res.dtype == np.uint8
-
-    render_test(env_fn, custom_tests={"rgb_array": frame_ok})
-    modes = [m for m, _ in built]
-    assert modes == ["human", "rgb_array"], f"render_test built envs for {modes}"
-    human = built[0][1].unwrapped
-    assert human._world is None, "building a human-mode env (to read metadata) opened a world"
-    assert shapes == [(HEIGHT, WIDTH, 3)] * 5, f"rgb_array frames {shapes}"
 
 
 # -- 2. determinism --------------------------------------------------------------------------
@@ -225,7 +151,7 @@ def test_phase1_scripted_advisor_drives():
     env = marl_attn.parallel_env("paper", phase=1, phases__advisor_noise=0.0,
                                  phases__advisor_excursions__probability=0.0)
     env.reset(seed=0)
-    acts = actions_for(env, decision(SLOW, 100.0))  # ignored: the advisor drives
+    acts = actions_for(env, decision(SLOW, 1.0))  # ignored: the advisor drives
     footprint, collisions, by, moved = [], 0, set(), 0
     for i in range(200):
         _, _, terms, truncs, infos = env.step(acts)
@@ -291,14 +217,14 @@ def test_advisor_labels_in_phases_2_and_3_label_without_driving(phase):
     labelled = run([phase])
     assert all(label == want for label, want in labelled), f"labels {labelled}"
     assert sum(label != SLOW for label, _ in labelled) >= 20, f"labels {labelled}"
-    assert {label for label, _ in run([])} == {None}, "labels without advisor_labels"
+    assert {label for label, _ in run([])} == {-1}, "labels without advisor_labels"
 
 
 def test_phase1_any_advisor_callable_drives():
     env = marl_attn.parallel_env("paper", phase=1, advisor=lambda truth, sensing: MEDIUM)
     env.reset(seed=0)
     for _ in range(3):
-        _, rewards, _, _, infos = env.step(actions_for(env, decision(FAST, 9.0)))
+        _, rewards, _, _, infos = env.step(actions_for(env, decision(FAST, 0.9)))
         info = infos["lde_mn"]
         assert (info["motor_action"], info["chosen_by"]) == (MEDIUM, "advisor"), f"{info}"
         assert info["truth"]["speed"] == pytest.approx(WHEEL_RADIUS * 4.2), "not at medium"
@@ -309,20 +235,20 @@ def test_phase1_any_advisor_callable_drives():
 def test_phase2_max_expertness():
     env = marl_attn.parallel_env("paper", phase=2, **LONG)
     env.reset(seed=0)
-    acts = actions_for(env, decision(SLOW, 0.1), full_observer=decision(FAST, 5.0))
+    acts = actions_for(env, decision(SLOW, 0.1), full_observer=decision(FAST, 0.5))
     _, rewards, _, _, infos = env.step(acts)
     info = infos["full_observer"]
     assert (info["motor_action"], info["motor_action_name"]) == (FAST, "fast"), f"{info}"
     assert info["chosen_by"] == "full_observer", f"chosen_by {info['chosen_by']}"
     assert info["truth"]["speed"] == pytest.approx(V_FAST), f"speed {info['truth']['speed']}"
     assert set(rewards) == set(env.agents) and len(set(rewards.values())) == 1, f"{rewards}"
-    acts = actions_for(env, decision(SLOW, 5.0), full_observer=decision(FAST, 0.1))
+    acts = actions_for(env, decision(SLOW, 0.5), full_observer=decision(FAST, 0.1))
     info = env.step(acts)[4]["lde_mn"]
     assert (info["motor_action"], info["chosen_by"]) == (SLOW, "lde_mn"), (
         f"swapped expertness: {info['motor_action']} by {info['chosen_by']}, expected slow by "
         "lde_mn (the first of the tied LDEs)"
     )
-    acts = actions_for(env, decision(SLOW, 1.0), lde_ir=decision(LEFT, 2.0))
+    acts = actions_for(env, decision(SLOW, 0.4), lde_ir=decision(LEFT, 0.8))
     info = env.step(acts)[4]["lde_mn"]
     assert (info["motor_action"], info["chosen_by"]) == (LEFT, "lde_ir"), f"{info}"
     env.close()
@@ -332,7 +258,7 @@ def test_phase2_product_of_beliefs():
     env = marl_attn.parallel_env("paper", phase=2, fusion="product", **LONG)
     env.reset(seed=0)
     lde = decision(belief=[0.15, 0.1, 0.1, 0.4, 0.25], expertness=0.0)
-    fo = decision(belief=[0.6, 0.1, 0.1, 0.1, 0.1], expertness=1000.0)
+    fo = decision(belief=[0.6, 0.1, 0.1, 0.1, 0.1], expertness=1.0)
     want = np.argmax(np.array([0.15, 0.1, 0.1, 0.4, 0.25]) ** 7 * [0.6, 0.1, 0.1, 0.1, 0.1])
     assert want == MEDIUM, "the constructed product prefers medium"
     info = env.step(actions_for(env, lde, full_observer=fo))[4]["lde_mn"]
@@ -347,7 +273,7 @@ def test_phase2_product_of_beliefs():
 def test_phase2_single_agent_fusion(driver):
     env = marl_attn.parallel_env("paper", phase=2, fusion=driver, **LONG)
     env.reset(seed=0)
-    acts = actions_for(env, decision(FAST, 10.0), **{driver: decision(LEFT, 0.0)})
+    acts = actions_for(env, decision(FAST, 1.0), **{driver: decision(LEFT, 0.0)})
     info = env.step(acts)[4]["lde_mn"]
     assert (info["motor_action"], info["chosen_by"]) == (LEFT, driver), (
         f"fusion={driver!r}: {info['motor_action']} by {info['chosen_by']}, expected left"
@@ -356,7 +282,7 @@ def test_phase2_single_agent_fusion(driver):
 
 
 def test_phase3_consultations_and_motor_steps():
-    env = marl_attn.parallel_env("paper", phase=3, **LONG, **GIST_KW)
+    env = marl_attn.parallel_env("paper", phase=3, invalid_action="raise", **LONG, **GIST_KW)
     obs, infos = env.reset(seed=0)
     assert env.agents == [*LDES, "acl"], f"phase 3 agents {env.agents}"
     assert obs["acl"]["action_mask"].tolist() == GIST_ONLY, f"{obs['acl']['action_mask']}"
@@ -372,7 +298,7 @@ def test_phase3_consultations_and_motor_steps():
     assert rewards["acl"] == -1.5, f"the gist (MN) cost {rewards['acl']}, expected -1.5"
     assert all(rewards[a] == 0.0 for a in LDES), f"LDE rewards on a consultation: {rewards}"
     info = infos["acl"]
-    assert info["motor_step"] is False and info["motor_action"] is None, f"{info}"
+    assert info["motor_step"] is False and info["motor_action"] == -1, f"{info}"
     assert (info["consultations"], info["consulted"]) == (1, ["lde_mn"]), f"{info}"
     assert info["perceptual_cost"] == -1.5, f"info perceptual_cost {info['perceptual_cost']}"
     t1 = truth_of(infos)
@@ -490,7 +416,7 @@ def test_phase3_other_gist_and_free_gist():
 # -- 4. errors -------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def env2():
-    env = marl_attn.parallel_env("paper", phase=2, **LONG)
+    env = marl_attn.parallel_env("paper", phase=2, invalid_action="raise", **LONG)
     env.reset(seed=0)
     yield env
     env.close()
@@ -498,7 +424,7 @@ def env2():
 
 @pytest.fixture(scope="module")
 def env3():
-    env = marl_attn.parallel_env("paper", phase=3, **LONG, **GIST_KW)
+    env = marl_attn.parallel_env("paper", phase=3, invalid_action="raise", **LONG, **GIST_KW)
     env.reset(seed=0)
     yield env
     env.close()
@@ -540,13 +466,15 @@ def test_unknown_and_not_live_agent_keys(env2):
             decision(belief=[1.5, 0.0, 0.0, 0.0, 0.0]),
             r"lde_ln: belief .*1\.5.*Box\(0.0, 1.0, \(5,\)",
         ),
-        (decision(FAST, -1.0), r"lde_ln: expertness -1.0 is outside Box\(0.0, inf, \(1,\)"),
+        (decision(FAST, -1.0), r"lde_ln: expertness -1.0 is outside Box\(0.0, 1.0, \(1,\)"),
+        (decision(FAST, 1.5), r"lde_ln: expertness 1.5 is outside Box\(0.0, 1.0, \(1,\)"),
         (decision(belief=[np.nan, 0.2, 0.2, 0.2, 0.2]), r"lde_ln: belief has NaN"),
-        (decision(belief=[-0.1, 0.2, 0.2, 0.2, 0.2]), r"lde_ln: belief has negative values"),
+        (decision(belief=[-0.1, 0.2, 0.2, 0.2, 0.2]), r"lde_ln: belief \[-0.1.* is outside Box"),
         ({"belief": [0.2] * 5}, r"lde_ln: action must be a dict with 'belief' and 'expertness'"),
         (3, r"lde_ln: action must be a dict .*expected Dict\('belief'"),
     ],
-    ids=["4-values", "1.5", "neg-expertness", "nan", "negative", "no-expertness", "int"],
+    ids=["4-values", "1.5", "neg-expertness", "expertness-1.5", "nan", "negative", "no-expertness",
+         "int"],
 )
 def test_decision_outside_its_space(env2, action, match):
     steps = env2.world.truth.steps
@@ -557,7 +485,7 @@ def test_decision_outside_its_space(env2, action, match):
 
 @pytest.mark.parametrize("action", [12, -1, "x", 2.5, None])
 def test_acl_action_outside_discrete12(env3, action):
-    with pytest.raises(ValueError, match=r"acl: action .* is not in Discrete\(12\)"):
+    with pytest.raises(ValueError, match=r"acl: action .* Discrete\(12\)"):
         env3.step(actions_for(env3, decision(FAST), action))
 
 
@@ -635,7 +563,7 @@ def drive_fast_into_obstacle(**kw):
         "paper", phase=2, fusion="full_observer", overrides=OBSTACLE_AHEAD, **START_KW, **kw
     )
     env.reset(seed=0)
-    acts = actions_for(env, decision(SLOW, 9.0), full_observer=decision(FAST, 0.0))
+    acts = actions_for(env, decision(SLOW, 0.9), full_observer=decision(FAST, 0.0))
     for i in range(60):
         out = env.step(acts)
         if out[1]["lde_mn"] == -10.0 or not env.agents:
