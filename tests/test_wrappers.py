@@ -1,4 +1,6 @@
-"""The Gymnasium single-agent view (marl_attn.wrappers): the API, seeding, the ACL's mask."""
+"""The views of marl_attn.wrappers: the Gymnasium single-agent view (the API, seeding, the
+ACL's mask) and the flat view (plain spaces, the same drive as the env, PettingZoo's checks,
+SuperSuit's wrappers on every phase)."""
 
 from __future__ import annotations
 
@@ -6,6 +8,7 @@ import warnings
 
 import numpy as np
 import pytest
+from gymnasium.spaces import Box, Discrete
 from gymnasium.utils.env_checker import check_env
 from pinned import GIST_KW, START_KW
 
@@ -13,7 +16,7 @@ import marl_attn
 from marl_attn.agents.factory import default_agents
 from marl_attn.env.task import LDES
 from marl_attn.training.episodes import run_episode
-from marl_attn.wrappers import ModelAgent, SingleAgentEnv, allowed_acl_action
+from marl_attn.wrappers import FlatView, ModelAgent, SingleAgentEnv, allowed_acl_action
 
 STEPS = 20  # motor steps an episode at most: short episodes keep the tests fast
 
@@ -44,8 +47,7 @@ def test_check_env_passes_for_the_acl_view():
 @pytest.mark.parametrize("agent, phase", [("lde_ir", 1), ("full_observer", 2), ("lde_mn", 3)])
 def test_check_env_passes_for_an_lde_and_the_full_observer(agent, phase):
     env = view(agent, phase)
-    # Only the env's own unbounded expertness space draws warnings (Box up to infinity).
-    assert all("Box action space" in w for w in checked(env)), checked(env)
+    assert checked(env) == [], "every Box is finite: no warning"
     obs, info = env.reset(seed=0)
     assert obs.shape == env.observation_space.shape
     assert "action_mask" not in info
@@ -122,13 +124,14 @@ def test_a_masked_action_runs_as_the_product_of_the_consulted_beliefs():
     assert obs["attended"].tolist() == [1, 0, 0, 0, 0, 0, 1]
     assert env.action_masks().tolist() == [0, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1, 1]
     for bad in (12, -1, 2.5, "3"):  # outside the action space: an error, not a remap
-        with pytest.raises(ValueError, match=r"acl: action .* is not in Discrete\(12\)"):
+        with pytest.raises(ValueError, match=r"acl: action .* Discrete\(12\)"):
             env.step(bad)
     env.close()
 
 
 def test_without_skipping_the_learner_sees_the_gist_steps_and_raise_passes_masked_actions():
     env = view(skip_forced=False, invalid_action="raise")
+    env.env.invalid_action = "raise"  # the env's own policy decides: here, strict
     obs, info = env.reset(seed=2)
     assert obs["action_mask"].tolist() == [1] + [0] * 11 and info["forced_steps"] == 0
     obs, reward, *_ = env.step(0)
@@ -186,4 +189,128 @@ def test_a_stable_baselines3_model_learns_in_the_view_and_plays_in_the_env(tmp_p
     stats = run_episode(env.env, agents, seed=4, learn=False)
     assert 0 < stats.motor_steps <= STEPS
     assert stats.consultations >= stats.motor_steps  # the gist, every decision
+    env.close()
+
+
+# -- the flat view -----------------------------------------------------------------------------
+def flat_pair(phase, **kw):
+    """(the env, its flat view over a second env of the same settings)."""
+    make = lambda: marl_attn.parallel_env(  # noqa: E731
+        "paper", phase=phase, episode__max_motor_steps=STEPS, **START_KW, **GIST_KW
+    )
+    return make(), FlatView(make(), **kw)
+
+
+@pytest.mark.parametrize("phase", [1, 2, 3])
+def test_flat_view_spaces_are_boxes_and_discrete(phase):
+    env, flat = flat_pair(phase)
+    for agent in flat.possible_agents:
+        obs, act = flat.observation_space(agent), flat.action_space(agent)
+        assert isinstance(obs, Box) and np.isfinite(obs.low).all() and np.isfinite(obs.high).all()
+        assert isinstance(act, Discrete if agent == "acl" else Box), f"{agent}: {act}"
+        assert flat.observation_space(agent) is obs and flat.action_space(agent) is act
+    if phase == 3:
+        assert flat.observation_space("acl").shape == (54,)
+        assert flat.action_space("acl").n == 12
+    assert flat.action_space("lde_mn").shape == (6,)
+    assert flat.state_space is env.state_space or flat.state_space == env.state_space
+    env.close()
+    flat.close()
+
+
+def test_flat_view_drives_as_the_env_does_and_shows_the_mask_in_the_acls_info():
+    env, flat = flat_pair(3)
+    obs, infos = env.reset(seed=4)
+    fobs, finfos = flat.reset(seed=4)
+    assert finfos["acl"]["action_mask"].tolist() == [1] + [0] * 11
+    assert "action_mask" not in finfos["lde_mn"] and "action_mask" not in infos["acl"]
+    rng = np.random.default_rng(0)
+    for k in range(30):
+        b = rng.random((len(LDES), 5)).astype(np.float32)
+        e = rng.random((len(LDES), 1)).astype(np.float32)
+        acl = [0, 6, 9][k % 3]
+        acts = {a: {"belief": b[i], "expertness": e[i]} for i, a in enumerate(LDES)}
+        facts = {a: np.concatenate([b[i], e[i]]) for i, a in enumerate(LDES)}
+        obs, rew, term, trunc, infos = env.step({**acts, "acl": acl})
+        fobs, frew, fterm, ftrunc, finfos = flat.step({**facts, "acl": acl})
+        assert rew == frew and term == fterm and trunc == ftrunc, f"step {k}"
+        for a in LDES:
+            assert np.array_equal(obs[a], fobs[a]), f"step {k}: {a}'s observation"
+        want = np.concatenate([obs["acl"]["observation"].reshape(-1), obs["acl"]["attended"],
+                               obs["acl"]["action_mask"]]).astype(np.float32)  # fmt: skip
+        assert fobs["acl"].dtype == np.float32 and np.array_equal(fobs["acl"], want), f"step {k}"
+        assert np.array_equal(finfos["acl"]["action_mask"], obs["acl"]["action_mask"])
+        assert infos["acl"]["truth"] == finfos["acl"]["truth"], f"step {k}: the drives differ"
+    with pytest.raises(ValueError, match=r"^lde_mn: action must be Box\(0.0, 1.0, \(6,\)"):
+        flat.step({**facts, "lde_mn": np.zeros(5), "acl": 0})
+    env.close()
+    flat.close()
+
+
+def test_flat_view_box_scores_pick_the_best_allowed_action():
+    _, flat = flat_pair(3, acl_action="box")
+    flat.reset(seed=0)
+    lde = {a: np.full(6, 0.5, np.float32) for a in LDES}
+    scores = np.linspace(0.0, 1.0, 12, dtype=np.float32)  # 11 (motor slow) is the best
+    info = flat.step({**lde, "acl": scores})[4]["acl"]
+    assert info["acl_action"] == 0 and info["invalid_actions"] == 0, "the gist, only allowed"
+    info = flat.step({**lde, "acl": scores})[4]["acl"]
+    assert (info["acl_action"], info["motor_action_name"]) == (11, "slow"), f"{info}"
+    assert "action_mask" not in info, "a Box action has no mask to sample with"
+    with pytest.raises(ValueError, match="acl_action must be one of"):
+        FlatView(flat.env, acl_action="scores")
+    flat.close()
+
+
+@pytest.mark.parametrize("acl_action", ["discrete", "box"])
+@pytest.mark.parametrize("phase", [1, 2, 3])
+def test_flat_view_passes_parallel_api_test(phase, acl_action):
+    from pettingzoo.test import parallel_api_test
+
+    _, flat = flat_pair(phase, acl_action=acl_action)
+    parallel_api_test(flat, num_cycles=100)
+    flat.close()
+
+
+@pytest.mark.parametrize("phase", [1, 2, 3])
+def test_supersuit_pads_flattens_and_vectorises_every_phase(phase):
+    ss = pytest.importorskip("supersuit")
+    _, flat = flat_pair(phase, acl_action="box")
+    env = ss.flatten_v0(ss.pad_action_space_v0(ss.pad_observations_v0(flat)))
+    dim = 54 if phase == 3 else 32
+    for agent in env.possible_agents:
+        assert env.observation_space(agent).shape == (dim,), f"{agent}"
+        assert env.action_space(agent).shape == ((12,) if phase == 3 else (6,)), f"{agent}"
+    vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), 1, num_cpus=0,
+                                base_class="stable_baselines3")  # fmt: skip
+    obs = vec.reset()
+    assert obs.shape == (8, dim) and vec.num_envs == 8
+    space = vec.action_space
+    space.seed(0)
+    for _ in range(5):
+        obs, rewards, dones, infos = vec.step(np.stack([space.sample() for _ in range(8)]))
+        assert obs.shape == (8, dim) and rewards.shape == (8,) and len(infos) == 8
+    vec.close()
+
+
+def test_a_library_lde_trains_in_the_flat_single_agent_view_and_plays_in_the_env():
+    sb3 = pytest.importorskip("stable_baselines3")
+    torch = pytest.importorskip("torch")
+    torch.set_num_threads(1)
+    _, flat = flat_pair(2)
+    env = SingleAgentEnv(flat, "lde_ir")  # the others: Bayesian, in the env's action form
+    assert checked(env) == []
+    assert env.action_space.shape == (6,) and env.observation_space.shape == (8,)
+    model = sb3.PPO("MlpPolicy", env, n_steps=32, batch_size=16, n_epochs=1, seed=0,
+                    device="cpu")  # fmt: skip
+    model.learn(total_timesteps=64)
+    ir = ModelAgent(model, agent="lde_ir", flat=True)
+    raw = flat.env
+    obs, _ = raw.reset(seed=1)
+    act = ir.act(obs["lde_ir"])
+    assert set(act) == {"belief", "expertness"} and act["belief"].shape == (5,)
+    agents = {**default_agents(raw.scenario, agents=[a for a in LDES if a != "lde_ir"]),
+              **default_agents(raw.scenario, agents=["full_observer"]), "lde_ir": ir}  # fmt: skip
+    stats = run_episode(raw, agents, seed=2, learn=False, phase=2)
+    assert 0 < stats.motor_steps <= STEPS
     env.close()

@@ -127,17 +127,20 @@ def check_actions(env, actions) -> Checked:
     n = len(deciders)
     try:
         acts = [actions[a] for a in deciders]
-        beliefs = np.array([a["belief"] for a in acts])
-        expert = np.array([a["expertness"] for a in acts])
-        # each act has both keys (indexed above): 2 n keys in all means no other key
-        ok = (
-            beliefs.dtype.kind in _NUMERIC
-            and expert.dtype.kind in _NUMERIC
-            and beliefs.shape == (n, fz.N_MOTOR)
-            and expert.size == n
-            and sum(map(len, acts)) == 2 * n
-        )
-    except (TypeError, ValueError, KeyError, IndexError):
+        parts = [a["belief"] for a in acts]
+        parts_e = [a["expertness"] for a in acts]
+        # numpy arrays of numbers only (np.array would read a list of bools among them as
+        # numbers); anything else goes one agent at a time. Each act has both keys (indexed
+        # above): 2 n keys in all means no other key.
+        ok = {x.dtype.kind for x in parts} | {x.dtype.kind for x in parts_e} <= _NUMERIC
+        if ok:
+            beliefs, expert = np.array(parts), np.array(parts_e)
+            ok = (
+                beliefs.shape == (n, fz.N_MOTOR)
+                and expert.size == n
+                and sum(map(len, acts)) == 2 * n
+            )
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError):
         ok = False
     fixed: list = []
     if ok:
@@ -222,6 +225,13 @@ def _check_decision(env, agent, act, remap: bool) -> tuple[np.ndarray, float, bo
     return belief, e, fixed
 
 
+def _show(act) -> str:
+    """An action as a message shows it: numpy scalars and 1-element arrays as their value."""
+    if isinstance(act, np.generic | np.ndarray) and np.size(act) == 1:
+        return repr(np.asarray(act).reshape(-1)[0].item())
+    return repr(act)
+
+
 def acl_action_index(act) -> int:
     """An ACL action as an int 0..11, or the one-line error (a string, a bool, infinity, a
     fraction, a value outside Discrete(12)); a numpy scalar or one-element array is read."""
@@ -229,22 +239,22 @@ def acl_action_index(act) -> int:
     if isinstance(act, np.ndarray) and act.size == 1:
         value = act.reshape(-1)[0]
     if isinstance(value, bool | np.bool_):
-        raise ValueError(f"acl: action {act!r} is a bool; expected an integer in Discrete(12)")
+        raise ValueError(f"acl: action {_show(act)} is a bool; expected an integer in Discrete(12)")
     if isinstance(value, int | np.integer):
         a = int(value)
     elif isinstance(value, float | np.floating):
         if not math.isfinite(value) or value != int(value):
             raise ValueError(
-                f"acl: action {act!r} is not an integer; expected an integer in Discrete(12)"
+                f"acl: action {_show(act)} is not an integer; expected an integer in Discrete(12)"
             )
         a = int(value)
     else:
         raise ValueError(
-            f"acl: action {act!r} ({type(act).__name__}) is not in Discrete(12); "
+            f"acl: action {_show(act)} ({type(act).__name__}) is not in Discrete(12); "
             "expected an integer 0..11"
         )
     if not 0 <= a < fz.N_ACL_ACTIONS:
-        raise ValueError(f"acl: action {act!r} is not in Discrete(12); expected 0..11")
+        raise ValueError(f"acl: action {_show(act)} is not in Discrete(12); expected 0..11")
     return a
 
 

@@ -17,13 +17,14 @@ agents are played by given policies; every env step, each is asked for its actio
 - **The ACL's action mask.** The mask is in the observation (``action_mask``), in the info
   (``info["action_mask"]``) and from ``SingleAgentEnv.action_masks`` (the method
   sb3-contrib's ``MaskablePPO`` calls). A masked action is not an error: it is replaced by
-  the allowed action it stands for (``allowed_acl_action``): at the start of a decision
-  the gist's consultation (the only allowed action), else (a second look at an LDE already
-  consulted in this decision: it tells nothing new) the motor action that the product of the
-  consulted beliefs prefers. The step's reward is then the env's plus ``invalid_penalty``
-  (default 0) and its info says ``invalid_action: True`` and the ``executed_action``. With
-  ``invalid_action="raise"`` a masked action goes to the env, which raises its ValueError
-  (for learners that never pick one).
+  the allowed action it stands for (``allowed_acl_action``, the env's own remap rule): at
+  the start of a decision the gist's consultation (the only allowed action), else (a second
+  look at an LDE already consulted in this decision: it tells nothing new) the motor action
+  that the product of the consulted beliefs prefers. The step's reward is then the env's
+  plus ``invalid_penalty`` (default 0) and its info says ``invalid_action: True`` and the
+  ``executed_action``. With ``invalid_action="raise"`` a masked action goes to the env as
+  it is, under the env's own policy (an env made with ``invalid_action="raise"`` raises its
+  ValueError; the default env remaps it and counts it in infos' ``invalid_actions``).
 - **Forced steps** (``skip_forced=True``, the default): a step where the ACL's mask allows
   one action only (the gist's consultation that starts every decision) is taken by the
   wrapper, and its reward is added to the reward of the step that returned to the learner
@@ -46,10 +47,10 @@ import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from marl_attn.env.fusion import N_LDES, product_of_beliefs
+from marl_attn.env.actions import INVALID_ACTIONS, acl_action_index, remap_acl_action
+from marl_attn.env.fusion import N_MOTOR
 from marl_attn.env.spaces import AGENTS
-
-INVALID_ACTIONS = ("remap", "raise")
+from marl_attn.wrappers.flat import flat_acl_observation
 
 
 def allowed_acl_action(action, observation) -> int:
@@ -57,23 +58,15 @@ def allowed_acl_action(action, observation) -> int:
 
     An allowed action is itself. A masked one: when no motor action is allowed (a decision's
     forced first look, the gist), the first allowed action; else the motor action (7-11)
-    preferred by the product of the beliefs consulted so far (uniform when none). An action
-    outside ``Discrete(12)`` is a ValueError.
+    preferred by the product of the beliefs consulted so far (uniform when none): the env's
+    own remap (``marl_attn.env.actions.remap_acl_action``). An action outside
+    ``Discrete(12)`` is a ValueError.
     """
-    mask = np.asarray(observation["action_mask"])
-    try:
-        a = int(action)
-    except (TypeError, ValueError):
-        a = None
-    if a is None or a != action or not 0 <= a < len(mask):
-        raise ValueError(f"acl: action {action!r} is not in Discrete({len(mask)})")
-    if mask[a]:
-        return a
-    if not mask[N_LDES:].any():
-        return int(np.flatnonzero(mask)[0])
-    attended = np.asarray(observation["attended"], dtype=bool)
-    rows = np.asarray(observation["observation"])[attended]
-    return N_LDES + int(np.argmax(product_of_beliefs(rows)))
+    a = acl_action_index(action)
+    return remap_acl_action(
+        a, np.asarray(observation["action_mask"]), observation["attended"],
+        observation["observation"],
+    )  # fmt: skip
 
 
 def _as_policy(agent: str, policy):
@@ -100,7 +93,7 @@ class SingleAgentEnv(gym.Env):
             Bayesian defaults of the env's scenario.
         learn_others: call the others' ``learn`` after every step.
         invalid_action: ``"remap"`` (a masked ACL action becomes the allowed one it stands
-            for) or ``"raise"`` (it goes to the env, which raises).
+            for) or ``"raise"`` (it goes to the env as it is, under the env's policy).
         invalid_penalty: added to the reward of a step whose action was remapped.
         skip_forced: the wrapper takes the steps where the ACL has one allowed action.
         seed: the seed of the default policies.
@@ -211,7 +204,7 @@ class SingleAgentEnv(gym.Env):
         executed, invalid = action, False
         if self.agent == "acl" and self.invalid_action == "remap":
             executed = allowed_acl_action(action, self._obs)
-            invalid = executed != int(action)
+            invalid = executed != acl_action_index(action)
         obs = self._all_obs
         actions = {
             a: _as_policy(a, self.policies[a])(obs[a], self._prev.get(a))
@@ -275,20 +268,31 @@ class ModelAgent:
     ``model`` is anything with ``predict(observation, deterministic=...) -> (action, state)``
     (a Stable-Baselines3 algorithm, say). For the ACL a masked action is replaced as
     ``SingleAgentEnv`` does (``allowed_acl_action``), so that the model plays in the
-    parallel env as it was trained. ``learn`` does nothing (the model learns through its
-    library); ``save`` and ``load`` use the model's.
+    parallel env as it was trained. With ``flat=True`` the model was trained on
+    :class:`~marl_attn.wrappers.FlatView`'s spaces: the ACL's Dict observation is flattened
+    for it, and an LDE's (6,) action becomes the env's ``{"belief", "expertness"}``.
+    ``learn`` does nothing (the model learns through its library); ``save`` and ``load`` use
+    the model's.
     """
 
-    def __init__(self, model, agent: str = "acl", deterministic: bool = True):
+    def __init__(self, model, agent: str = "acl", deterministic: bool = True,
+                 flat: bool = False):  # fmt: skip
         if not callable(getattr(model, "predict", None)):
             raise TypeError(f"model must have predict(observation, deterministic), got "
                             f"{type(model).__name__}")  # fmt: skip
         self.model, self.agent, self.deterministic = model, agent, deterministic
+        self.flat = flat
 
     def act(self, observation, info=None):
-        action, _ = self.model.predict(observation, deterministic=self.deterministic)
+        seen = observation
+        if self.flat and self.agent == "acl":
+            seen = flat_acl_observation(observation)
+        action, _ = self.model.predict(seen, deterministic=self.deterministic)
         if self.agent == "acl":
             return allowed_acl_action(action, observation)
+        if self.flat:
+            a = np.asarray(action, dtype=np.float32).reshape(-1)
+            return {"belief": a[:N_MOTOR], "expertness": a[N_MOTOR : N_MOTOR + 1]}
         return action
 
     def learn(self, observation, action, reward, next_observation, terminated, truncated, info):
