@@ -34,6 +34,7 @@ nav:
       - 4. Reproduce the paper: tutorials/reproduce.md
       - 5. Be the advisor: tutorials/advisor.md
       - 6. Train with Stable-Baselines3: tutorials/sb3.md
+      - 7. Plug in your own agents: tutorials/plug-in.md
   - Reference:
       - The environment: reference/env.md
       - Agents and training: reference/agents.md
