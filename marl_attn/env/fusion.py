@@ -80,6 +80,8 @@ def advise(advisor, truth, sensing) -> int:
     """The advisor's motor action (0..4); an advisor that offers anything else is an error."""
     act = advisor(truth, sensing)
     name = getattr(advisor, "name", type(advisor).__name__)
+    if isinstance(act, bool | np.bool_ | str):
+        raise ValueError(f"advisor {name} offered {act!r}, not a motor action 0..4")
     try:
         a = int(act)
     except (TypeError, ValueError):

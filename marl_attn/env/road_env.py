@@ -370,7 +370,9 @@ class RoadParallelEnv(ParallelEnv, EzPickle):
         if self._closed:
             raise RuntimeError("step() after close(): call reset() first (it opens a new world)")
         if not self.agents:
-            raise RuntimeError("step() after the episode ended: call reset() first")
+            raise RuntimeError(
+                "step() before reset() or after the episode ended: call reset() first"
+            )
         checked = check_actions(self, actions)
         self._lde_beliefs = checked.beliefs[: fz.N_LDES].astype(np.float32)
         if self.phase == 3:

@@ -1,11 +1,17 @@
-"""Benchmarks that print numbers: ``marl-attn bench world``, ``bench env``, ``bench learner``.
+"""Benchmarks that print numbers: ``marl-attn bench world``, ``bench env``, ``bench learner``;
+``python -m marl_attn.experiments.bench consultations`` and ``... bench growth``.
 
-Times, in one run and on one core: one raw TinyRenderer frame of the scene (52 x 39 by
-default); a full world step with all sensing on the fast path (kinematic drive, analytic
-camera); kinematic drive with the PyBullet renderer; dynamic drive with the PyBullet
-renderer. The robot is kept on its lane by a small lane keeper on the ground truth, so the
-camera sees the road and the obstacles as in training. The last line printed is one JSON
-object.
+``bench world`` times, in one run and on one core: one raw TinyRenderer frame of the scene
+(52 x 39 by default); a full world step with all sensing on the fast path (kinematic drive,
+analytic camera); kinematic drive with the PyBullet renderer; dynamic drive with the
+PyBullet renderer. The robot is kept on its lane by a small lane keeper on the ground truth,
+so the camera sees the road and the obstacles as in training.
+
+``bench env`` times the env against World.step on one drive (phases 1, 2 and 3, the
+advisor's share apart); ``consultations`` a phase-3 motor step against the consultations
+before it; ``growth`` World.step against the number of other robots and the camera's size.
+The env benchmarks count CPU time of the benchmark's thread (the machine may be shared).
+The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -50,7 +56,7 @@ def lane_keeper(world) -> int:
     return 0  # fast
 
 
-def _time_steps(world, steps: int) -> float:
+def _time_steps(world, steps: int, clock=time.perf_counter) -> float:
     """Seconds a world step: the lane keeper's actions are recorded in a first pass and
     replayed in the timed one (the world is deterministic), so its own cost is not timed."""
     world.reset()
@@ -61,10 +67,10 @@ def _time_steps(world, steps: int) -> float:
     world.reset()
     for a in actions[:20]:  # warm up
         world.step(a)
-    t0 = time.perf_counter()
+    t0 = clock()
     for a in actions[20:]:
         world.step(a)
-    return (time.perf_counter() - t0) / steps
+    return (clock() - t0) / steps
 
 
 def _tiny_frame_ms(world, frames: int = 200) -> float:
@@ -258,36 +264,43 @@ def bench_env(scenario: str = "paper", steps: int = 2000, repeats: int = 3) -> d
         "phase3_env_own_over_world": round((best["phase3"] - best["phase3_advisor"]) / w, 3),
     }  # fmt: skip
     print(f"scenario {scenario}: World.step {w:.3f} ms (CPU time, the drive of phase 1 replayed)")
-    for k, name in ((1, "phase 1 step"), (2, "phase 2 step"), (3, "phase 3 motor step")):
-        ms = result[f"phase{k}_ms_per_step" if k < 3 else "phase3_ms_per_motor_step"]
-        adv = result.get(f"phase{k}_advisor_ms_per_step", result.get(
-            "phase3_advisor_ms_per_motor_step" if k == 3 else "", 0.0))  # fmt: skip
-        print(f"  {name:19s} {ms:7.3f} ms = {ms / w:5.2f} x World.step (the advisor's "
-              f"{adv:.3f} ms; without it {(ms - adv) / w:5.2f} x)")  # fmt: skip
+    rows = (
+        ("phase 1 step", best["phase1"], best["phase1_advisor"]),
+        ("phase 2 step", best["phase2"], 0.0),
+        (f"phase 3 motor step ({len(looks)} looks)", best["phase3"], best["phase3_advisor"]),
+    )
+    for name, ms, adv in rows:
+        line = f"  {name:28s} {ms:7.3f} ms = {ms / w:5.2f} x World.step"
+        if adv:
+            line += f" (the advisor's {adv:.3f} ms; the env without it {(ms - adv) / w:5.2f} x)"
+        print(line)
     print(json.dumps(result))
     return result
 
 
 def bench_consultations(scenario: str = "paper", steps: int = 500, repeats: int = 3) -> dict:
-    """A phase-3 motor step (ms, CPU time) against the consultations made before it, 1..7,
-    on the drive of phase 1; the advisor's labels are off, so only the env is timed."""
+    """A phase-3 motor step (ms, CPU time) against the consultations made before it, 1..7
+    (the gist MN, then IR, then the others in order), on the drive of phase 1; the advisor's
+    labels are off, so only the env is timed."""
     import marl_attn
 
     _one_core()
-    env = marl_attn.parallel_env(
-        scenario, phase=1, overrides={**LONG, "phases.advisor_labels": []}
-    )
+    fields = {**LONG, "phases.advisor_labels": [], "perception.gist": "lde_mn"}
+    env = marl_attn.parallel_env(scenario, phase=1, overrides=fields)
     try:
         env.reset(seed=0)
         valid = {a: _decision(0, 0.5) for a in env.agents}
         motor = [env.step(valid)[4]["lde_mn"]["motor_action"] for _ in range(steps)]
-        world = min(_world_seconds(env.world, motor) for _ in range(repeats)) / steps * 1e3
         env.reset(seed=0, options={"phase": 3})
-        rows = {}
-        for k in range(1, 8):
-            plan, _ = _acl_plan(env, motor, k)
-            ms = min(_timed(env, plan) for _ in range(repeats)) / steps * 1e3
-            rows[k] = round(ms, 4)
+        plans = {k: _acl_plan(env, motor, k)[0] for k in range(1, 8)}
+        _timed(env, plans[7])  # warm-up
+        best = dict.fromkeys(range(8), float("inf"))  # 0: World.step alone
+        for _ in range(repeats):  # round robin, so that a slower spell spreads over all
+            best[0] = min(best[0], _world_seconds(env.world, motor))
+            for k, plan in plans.items():
+                best[k] = min(best[k], _timed(env, plan))
+        world = best[0] / steps * 1e3
+        rows = {k: round(best[k] / steps * 1e3, 4) for k in plans}
     finally:
         env.close()
     result = {"scenario": scenario, "world_ms_per_step": round(world, 4),
@@ -300,9 +313,10 @@ def bench_consultations(scenario: str = "paper", steps: int = 500, repeats: int 
 
 
 def bench_growth(scenario: str = "paper", steps: int = 1000) -> dict:
-    """World.step (ms, CPU time) against the number of other robots (2, 8, 32, spread along
-    both lanes) and the camera's size (52 x 39 to 208 x 156, the near/far row scaled), on
-    the fast path, the lane keeper driving. Prints a table and one JSON line."""
+    """World.step (ms, CPU time of the thread, the best of 3 passes) against the number of
+    other robots (2, 8, 32, spread evenly along the road, lanes alternating, 0.02 m/s) and
+    the camera's size (52 x 39 to 208 x 156, the near/far row scaled), on the fast path,
+    the lane keeper driving. Prints a table and one JSON line."""
     from marl_attn.scenario import load_scenario
     from marl_attn.world.world import World
 
@@ -313,7 +327,8 @@ def bench_growth(scenario: str = "paper", steps: int = 1000) -> dict:
     def world_ms(**fields) -> float:
         world = World(load_scenario(scenario, **fields, **FIXED_START))
         try:
-            return round(min(_time_steps(world, steps) for _ in range(2)) * 1e3, 4)
+            best = min(_time_steps(world, steps, time.thread_time) for _ in range(3))
+            return round(best * 1e3, 4)
         finally:
             world.close()
 
