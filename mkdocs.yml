@@ -43,6 +43,7 @@ nav:
   - Results:
       - The paper's numbers: results.md
       - Performance: performance.md
+      - Performance growth: performance-growth.md
   - Docs that run: contributing.md
 
 hooks:

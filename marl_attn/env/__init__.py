@@ -13,7 +13,10 @@ order-enforcing wrapper, ``raw_env(...)`` the AEC version without it::
 - :mod:`~marl_attn.env.spaces`: every agent's observation and action space;
 - :mod:`~marl_attn.env.task`: motor actions, the motor reward, perceptual costs, situations;
 - :mod:`~marl_attn.env.fusion`: the advisor, max-expertness, ACL consultation and product;
-- :mod:`~marl_attn.env.actions`: the check of the live agents' actions;
+- :mod:`~marl_attn.env.motor`: phase 1's drive by the advisor, the labels and corrections;
+- :mod:`~marl_attn.env.actions`: the check of the live agents' actions, the invalid-action
+  policy, the checks of phases and seeds;
+- :mod:`~marl_attn.env.infos`: the infos' keys and types;
 - :mod:`~marl_attn.env.render`: rgb frames and the GUI camera.
 
 The decision-space modules (spaces, task, fusion) load without PyBullet; the env class loads
