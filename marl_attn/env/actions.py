@@ -190,8 +190,9 @@ def _numbers(agent: str, what: str, value, space) -> np.ndarray:
     except (TypeError, ValueError):
         raise ValueError(f"{agent}: {what} {value!r} is not numbers; expected {space}") from None
     if raw.dtype.kind not in _NUMERIC:
-        kind = "bools" if raw.dtype.kind == "b" else f"{raw.dtype.name} values"
-        raise ValueError(f"{agent}: {what} {value!r} holds {kind}, not numbers; expected {space}")
+        raise ValueError(
+            f"{agent}: {what} {value!r} holds {fz._kind(raw)}, not numbers; expected {space}"
+        )
     return raw.astype(np.float64)
 
 

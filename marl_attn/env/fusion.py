@@ -73,7 +73,9 @@ def check_expertness(agent: str, expertness) -> float:
 
 
 def _kind(a: np.ndarray) -> str:
-    return "bools" if a.dtype.kind == "b" else f"{a.dtype.name} values"
+    """What a non-numeric array holds, for a message."""
+    kinds = {"b": "bools", "U": "strings", "S": "strings", "O": "objects"}
+    return kinds.get(a.dtype.kind, f"{a.dtype.name} values")
 
 
 def advise(advisor, truth, sensing) -> int:

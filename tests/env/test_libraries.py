@@ -10,7 +10,8 @@ docs/tutorials/plug-in.md):
   the tests' time: a 256-step batch, one epoch, sampling in the driver (no env runners).
 - SuperSuit's vector env (``pad_observations_v0``, ``pad_action_space_v0``, ``flatten_v0``,
   ``pettingzoo_env_to_vec_env_v1``, ``concat_vec_envs_v1``) with Stable-Baselines3's PPO
-  trains the LDEs and the full observer of phase 1 as one shared policy, 4096 agent steps.
+  trains the LDEs and the full observer of phase 1 as one shared policy, 4096 agent steps,
+  and the LDEs and the ACL of phase 3 (its action as 12 scores), 2048.
 
 Each needs its extra; without it the test is skipped (with ``CI`` set, it fails).
 """
@@ -87,28 +88,31 @@ def test_rllib_ppo_trains_one_iteration_one_policy_per_agent(ray_session, phase)
         assert runners["num_agent_steps_sampled_lifetime"][agent] >= BATCH, f"{agent}"
 
 
-def test_supersuit_vector_env_trains_phase1_with_sb3_ppo():
+@pytest.mark.parametrize(("phase", "steps"), [(1, 4096), (3, 2048)])
+def test_supersuit_vector_env_trains_with_sb3_ppo(phase, steps):
     ss = need("supersuit")
     sb3 = need("stable_baselines3")
     torch = need("torch")
     from stable_baselines3.common.utils import set_random_seed
 
     torch.set_num_threads(1)
-    env = FlatView(marl_attn.parallel_env("paper", phase=1))
+    # phase 3: the ACL's action as 12 scores, so that every agent's action is a Box to pad
+    env = FlatView(marl_attn.parallel_env("paper", phase=phase), acl_action="box")
     env = ss.flatten_v0(ss.pad_action_space_v0(ss.pad_observations_v0(env)))
     vec = ss.pettingzoo_env_to_vec_env_v1(env)
     vec = ss.concat_vec_envs_v1(vec, 1, num_cpus=0, base_class="stable_baselines3")
-    assert vec.num_envs == 8 and vec.observation_space.shape == (32,)
-    assert vec.action_space.shape == (6,)
+    dims = (32, 6) if phase == 1 else (54, 12)
+    assert vec.num_envs == 8 and vec.observation_space.shape == (dims[0],)
+    assert vec.action_space.shape == (dims[1],)
     set_random_seed(0)  # SuperSuit's vector env has no seed(): PPO(seed=...) would call it
     model = sb3.PPO("MlpPolicy", vec, n_steps=128, batch_size=256, n_epochs=2, device="cpu")
     before = [p.detach().clone() for p in model.policy.parameters()]
-    model.learn(total_timesteps=4096)
-    assert model.num_timesteps == 4096, f"{model.num_timesteps} steps"
+    model.learn(total_timesteps=steps)
+    assert model.num_timesteps == steps, f"{model.num_timesteps} steps"
     moved = sum(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters(),
                                                       strict=True))  # fmt: skip
     assert moved > 0, "PPO's update changed no parameter"
     obs = vec.reset()
     action, _ = model.predict(obs, deterministic=True)
-    assert action.shape == (8, 6) and np.all((action >= 0.0) & (action <= 1.0))
+    assert action.shape == (8, dims[1]) and np.all((action >= 0.0) & (action <= 1.0))
     vec.close()
