@@ -44,7 +44,6 @@ nav:
   - Results:
       - The paper's numbers: results.md
       - Performance: performance.md
-      - Performance growth: performance-growth.md
   - Docs that run: contributing.md
   - Changelog: changelog.md
 
