@@ -79,6 +79,7 @@ EXAMPLES: dict[str, Any] = {
     "phases.fixed_consultations": ["lde_mn", "lde_ir"],
     "phases.phase3_lde_episodes": 30,
     "phases.advisor_excursions.near_robot_probability": 0.1,
+    "phases.advisor_excursions.stop_before": 2,
 }
 
 #: Learner sections and how their null fields are filled in (marl_attn.agents).
