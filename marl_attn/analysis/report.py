@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_attn.analysis.probe_tables import summary_line, table, turn_table
 from marl_attn.analysis.tables import merge_tables
 from marl_attn.env.fusion import HIST_BINS
 from marl_attn.env.task import FAILURE_ENDS, LDES, SITUATIONS
@@ -287,8 +288,6 @@ def _bar_lines(summary: dict) -> list[str]:
 def _probe_lines(probe: dict | None) -> list[str]:
     if not probe:
         return []
-    from marl_attn.training.probe import summary_line, table, turn_table
-
     turns = turn_table(probe) if probe.get("turns") else []
     return [
         "## Probe",
@@ -307,11 +306,12 @@ def _probe_lines(probe: dict | None) -> list[str]:
 def _markdown(summary: dict, acl: dict) -> str:
     meta = summary["run"]
     recipes = meta.get("recipes", {})
+    n = meta.get("evaluation_episodes")
     lines = [
         f"# marl_attn run: {meta.get('scenario', '')}, seed {meta.get('seed')}",
         "",
-        f"Command: `{meta.get('command', '')}`. Greedy evaluation over "
-        f"{meta.get('evaluation_episodes')} episodes per policy on the same seeds.",
+        f"Command: `{meta.get('command', '')}`. Greedy evaluation over {n} "
+        f"episode{'' if n == 1 else 's'} per policy on the same seeds.",
         "",
         "## Headline",
         "",

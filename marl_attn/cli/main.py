@@ -77,7 +77,7 @@ def _parser() -> argparse.ArgumentParser:
         "the ACL's consultations there. Writes RUN_DIR/probe.json and the report's probe "
         "section. Example: marl-attn probe runs/paper-20261213-120000",
     )
-    pr.add_argument("run_dir")
+    pr.add_argument("run_dir", help="a run directory written by marl-attn train")
     pr.add_argument("--states", type=int, default=None, metavar="N",
                     help="states in the set (default 600; 90 for a --quick run)")  # fmt: skip
 
@@ -114,10 +114,12 @@ def _parser() -> argparse.ArgumentParser:
         help="train a run per scenario, seed and parameter value as Ray tasks; one report",
         description="Train one run per (scenario, parameter values, seed) as Ray tasks, on a "
         "local Ray cluster or an existing one, and write OUT/sweep.md and OUT/sweep.json "
-        "(median and interquartile range over seeds). Started again with the same arguments, "
-        "it skips the finished runs and resumes the others. Needs Ray: "
-        "pip install 'marl-attn[ray]'. Example: marl-attn sweep paper winding --seeds 4 "
-        "--param learner.acl.penalty=20,40 --out runs/sweep",
+        "(per scenario and policy the interquartile mean over seeds with a 95% stratified-"
+        "bootstrap interval, the failure rate pooled over seeds with its Wilson interval, the "
+        "per-seed table). Started again with the same arguments, it skips the finished runs "
+        "and resumes the others. Needs Ray and rliable: pip install 'marl-attn[sweep]'. "
+        "Example: marl-attn sweep paper winding --seeds 0-9 --param learner.acl.penalty=20,40 "
+        "--out runs/sweep",
     )
     w.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="bundled names or YAML paths")
     w.add_argument(
@@ -303,8 +305,8 @@ def _fixed_start_notes(files) -> None:
 
 
 def _fixed_start_note_of_run(run_dir) -> None:
+    from marl_attn.training.checkpoints import run_scenario
     from marl_attn.training.evaluation import fixed_start_note
-    from marl_attn.training.run_files import run_scenario
 
     scenario = run_scenario(run_dir)
     note = fixed_start_note(scenario)
@@ -313,7 +315,8 @@ def _fixed_start_note_of_run(run_dir) -> None:
 
 
 def _probe(args) -> int:
-    from marl_attn.training.probe import probe_run, summary_line, table, turn_table
+    from marl_attn.analysis.probe_tables import summary_line, table, turn_table
+    from marl_attn.training.probe import probe_run
 
     if args.states is not None and args.states < 3:
         raise ValueError(f"--states must be at least 3 (a third of each kind), got {args.states}")

@@ -46,7 +46,7 @@ from marl_attn.analysis.sweep_report import (
 
 FORMAT = "marl_attn.sweep/1"
 ATTEMPTS = "sweep_attempts.jsonl"
-INSTALL_HINT = "pip install 'marl-attn[ray]'"
+INSTALL_HINT = "pip install 'marl-attn[sweep]'"
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+=-]+")
 
@@ -226,7 +226,7 @@ def _attempt(run_dir: Path):
 def _start(run_dir: Path) -> str:
     """``"resumed"`` when the run has a checkpoint, else ``"new"`` (a run stopped before its
     first checkpoint loses its metrics and starts again)."""
-    from marl_attn.training.run_files import METRICS, find_checkpoint
+    from marl_attn.training.checkpoints import METRICS, find_checkpoint
 
     if find_checkpoint(run_dir) is not None:  # also one a kill left between its renames
         return "resumed"

@@ -13,10 +13,11 @@ baselines, the main job, a run directory's files, checkpoints and its lock.
 """
 
 from marl_attn.training.baselines import FixedConsultations, RandomConsultations, RandomDriver
+from marl_attn.training.checkpoints import run_scenario
 from marl_attn.training.episodes import EpisodeStats, run_episode, summarise
 from marl_attn.training.evaluation import evaluate
 from marl_attn.training.main_job import train
-from marl_attn.training.run_files import evaluate_run, plot_run, run_scenario
+from marl_attn.training.run_files import evaluate_run, plot_run
 from marl_attn.training.run_lock import RunLock, RunLockedError
 from marl_attn.training.runner import Runner, episode_seed, read_metrics
 

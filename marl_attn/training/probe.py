@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_attn.analysis.probe_tables import KINDS, POLICY_NAMES
 from marl_attn.env.fusion import Consultations, max_expertness, normalise_belief
 from marl_attn.env.spaces import full_observation, lde_observation
 from marl_attn.env.task import LDES, SITUATIONS
@@ -46,7 +47,6 @@ from marl_attn.env.task import LDES, SITUATIONS
 PROBE_SEED = 2029  # the state set's seed (fixed: every run of a scenario is probed alike)
 N_STATES = 600  # states of a probe (a third of each kind)
 QUICK_STATES = 90  # with --quick
-KINDS = ("on_path", "off_path", "near_robot")
 HEADING = 0.5  # [rad] largest heading off the road's direction
 EDGE = 0.01  # [m] how far past the road's edge the robot's centre may be
 GAP = (0.1, 0.6)  # [m] body-to-body distance of the robot moved near
@@ -210,16 +210,6 @@ def states_for(scenario, n: int = N_STATES) -> ProbeStates:
 
 
 # -- the policies --------------------------------------------------------------------------
-#: The probe's rows, in order, and their names in its table.
-POLICY_NAMES = {
-    **{a: f"{a} alone" for a in LDES},
-    "all_ldes": "seven-LDE product",
-    "full_observer": "full observer",
-    "full_observer_shared": "full observer, the scenario's recipe",
-    "acl": "ACL (its consulted product)",
-    "fusion": "max-expertness fusion",
-    "random": "random driver",
-}
 
 
 def _decide(agent, name: str, obs) -> tuple[np.ndarray, float]:
@@ -341,81 +331,29 @@ def probe_agents(scenario, agents: dict, quick: bool = False, n: int | None = No
     return out
 
 
-# -- what it says --------------------------------------------------------------------------
-def _pct(x: float | None) -> str:
-    return "-" if x is None else f"{100 * x:.0f}%"
-
-
-def table(result: dict) -> list[str]:
-    """Markdown rows: per policy its agreement over all states, per situation, per kind."""
-    counts = result["counts"]
-    cols = ["all", *[g for g in (*SITUATIONS, *KINDS) if g in counts]]
-    head = ["policy", f"all ({result['states']})", *[f"{g} ({counts[g]})" for g in cols[1:]]]
-    rows = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-    for p, shares in result["agreement"].items():
-        rows.append(f"| {POLICY_NAMES[p]} | " + " | ".join(_pct(shares.get(g)) for g in cols)
-                    + " |")  # fmt: skip
-    cons = result.get("acl_consultations")
-    if cons:
-        rows.append("| ACL consultations / decision | "
-                    + " | ".join("-" if cons.get(g) is None else f"{cons[g]:.2f}" for g in cols)
-                    + " |")  # fmt: skip
-    return rows
-
-
-def turn_table(result: dict) -> list[str]:
-    """Markdown rows: per policy the share of states (all; on the path, off it, a robot near)
-    where the advisor turns and the policy does not, or turns the other way."""
-    counts = result["counts"]
-    kinds = [k for k in KINDS if k in counts]
-    head = ["policy", *[f"missed turn: {g}" for g in ("all", *kinds)], "opposite turn: all"]
-    rows = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-    for p, t in result.get("turns", {}).items():
-        cells = [_pct(t["missed_turn"].get(g)) for g in ("all", *kinds)]
-        rows.append(f"| {POLICY_NAMES[p]} | " + " | ".join(cells)
-                    + f" | {_pct(t['opposite_turn']['all'])} |")  # fmt: skip
-    return rows
-
-
-def summary_line(result: dict) -> str:
-    """One sentence: the agreement of the ACL, the seven-LDE product, the full observer, the
-    fusion, the best single LDE and the random driver."""
-    ag = result["agreement"]
-    parts = []
-    if "acl" in ag:
-        cons = result.get("acl_consultations", {}).get("all")
-        at = f" at {cons:.2f} consultations" if cons is not None else ""
-        parts.append(f"ACL {_pct(ag['acl']['all'])}{at}")
-    for p in ("all_ldes", "full_observer", "full_observer_shared", "fusion"):
-        if p in ag:
-            parts.append(f"{POLICY_NAMES[p]} {_pct(ag[p]['all'])}")
-    best = max(LDES, key=lambda a: ag[a]["all"])
-    parts.append(f"best single LDE {best} {_pct(ag[best]['all'])}")
-    parts.append(f"random {_pct(ag['random']['all'])}")
-    return (f"Probe ({result['states']} states labelled by the scripted advisor, agreement "
-            f"with its action): " + ", ".join(parts) + ".")  # fmt: skip
-
-
 def probe_run(run_dir, n: int | None = None) -> dict:
     """Probe a run's checkpoint (and its baselines' own runs): the result, also written to
     ``RUN_DIR/probe.json`` and, when the run has a report, into its summary and report.md."""
+    from marl_attn.npz_files import RunFileError
     from marl_attn.training.baselines import checkpoint_agents, load_baselines
-    from marl_attn.training.run_files import run_scenario
+    from marl_attn.training.checkpoints import STATE, read_state, recover_checkpoint, run_scenario
+    from marl_attn.training.run_lock import RunLock
 
     run_dir = Path(run_dir)
     sc = run_scenario(run_dir)
-    state_path = run_dir / "checkpoint" / "state.json"
-    if not state_path.exists():
-        raise FileNotFoundError(f"{run_dir} has no checkpoint to probe (train it first)")
-    state = json.loads(state_path.read_text())
-    agents = checkpoint_agents(sc, run_dir / "checkpoint", state["seed"])
-    own = load_baselines(sc, run_dir, state["seed"])
-    if "full_observer" in own:
-        agents["full_observer_shared"] = agents["full_observer"]
-        agents["full_observer"] = own["full_observer"]
-    result = probe_agents(sc, agents, quick=state["quick"], n=n)
-    (run_dir / PROBE_FILE).write_text(json.dumps(result, indent=2) + "\n")
-    _into_report(run_dir, result)
+    with RunLock(run_dir):  # it writes probe.json, summary.json and report.md
+        ck = recover_checkpoint(run_dir)
+        if ck is None:
+            raise RunFileError(f"{run_dir} has no checkpoint to probe (train it first)")
+        state = read_state(ck / STATE)
+        agents = checkpoint_agents(sc, ck, state["seed"])
+        own = load_baselines(sc, run_dir, state["seed"])
+        if "full_observer" in own:
+            agents["full_observer_shared"] = agents["full_observer"]
+            agents["full_observer"] = own["full_observer"]
+        result = probe_agents(sc, agents, quick=state["quick"], n=n)
+        (run_dir / PROBE_FILE).write_text(json.dumps(result, indent=2) + "\n")
+        _into_report(run_dir, result)
     return result
 
 

@@ -32,8 +32,7 @@ from pathlib import Path
 from marl_attn.env.task import LDES
 from marl_attn.npz_files import RunFileError
 from marl_attn.scenario.base import differences, scenario_hash
-from marl_attn.training.episodes import EpisodeStats, run_episode
-from marl_attn.training.run_files import (
+from marl_attn.training.checkpoints import (
     FORMAT,
     METRICS,
     STATE,
@@ -44,6 +43,7 @@ from marl_attn.training.run_files import (
     run_scenario,
     write_checkpoint,
 )
+from marl_attn.training.episodes import EpisodeStats, run_episode
 from marl_attn.training.run_lock import RunLock
 
 __all__ = ["FORMAT", "METRICS", "STATE", "Runner", "Schedule", "episode_seed", "read_metrics"]
@@ -271,7 +271,7 @@ class Runner:
     # -- checkpoints ---------------------------------------------------------------------
     def checkpoint(self) -> Path:
         """Every agent and the runner's state into ``checkpoint/``, kill-safe
-        (:func:`marl_attn.training.run_files.write_checkpoint`)."""
+        (:func:`marl_attn.training.checkpoints.write_checkpoint`)."""
         return write_checkpoint(self.run_dir, self.agents, self.state)
 
     def _restore(self, ck: Path | None = None) -> None:

@@ -144,7 +144,7 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     ``RUN_DIR/corrections-phaseP-episodeK.npz``, where the session began). ``on_ready()`` is
     called once all is checked, before the window opens. Returns a summary.
     """
-    from marl_attn.training.run_files import STATE, read_state, recover_checkpoint
+    from marl_attn.training.checkpoints import STATE, read_state, recover_checkpoint
     from marl_attn.training.run_lock import RunLock
 
     run_dir = Path(run_dir)
@@ -176,7 +176,7 @@ def _join(run_dir: Path, state: dict, episodes, corrector, record, speed, gui,
     """:func:`join` once the run is checked and locked."""
     from marl_attn.advisors.correctors import KeyboardCorrector
     from marl_attn.advisors.recordings import CorrectionRecorder
-    from marl_attn.training.run_files import run_scenario
+    from marl_attn.training.checkpoints import run_scenario
     from marl_attn.training.runner import Runner, episode_seed, read_metrics
     from marl_attn.world.bullet import pybullet as p
 

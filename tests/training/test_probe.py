@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from marl_attn.analysis.probe_tables import summary_line, table
 from marl_attn.cli import main
 from marl_attn.env.task import SITUATIONS
 from marl_attn.scenario import bundled_scenarios, load_scenario
@@ -19,8 +20,6 @@ from marl_attn.training.probe import (
     KINDS,
     build_states,
     probe_run,
-    summary_line,
-    table,
 )
 from marl_attn.world.epuck import BODY_RADIUS
 

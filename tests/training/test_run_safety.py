@@ -20,7 +20,7 @@ import pytest
 from marl_attn.cli import main
 from marl_attn.npz_files import RunFileError
 from marl_attn.scenario import load_scenario
-from marl_attn.training.run_files import (
+from marl_attn.training.checkpoints import (
     FAULT,
     FAULT_POINTS,
     METRICS,

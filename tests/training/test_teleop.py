@@ -20,7 +20,7 @@ from marl_attn.advisors.correctors import ScriptedCorrector
 from marl_attn.advisors.demos import load_demo
 from marl_attn.advisors.recordings import ReplayCorrector, load_corrections
 from marl_attn.cli import main
-from marl_attn.training.run_files import run_scenario
+from marl_attn.training.checkpoints import run_scenario
 from marl_attn.training.run_lock import LOCK, RunLock, RunLockedError, read_lock
 from marl_attn.training.runner import Runner, episode_seed, read_metrics
 from marl_attn.training.teleop import Paced, TeleopError, check_display, join
