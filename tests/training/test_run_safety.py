@@ -266,7 +266,8 @@ def test_resume_on_another_scenario_or_with_another_set_is_refused(
     with pytest.raises(RunFileError) as err:
         Runner(load_scenario("paper"), run, seed=SEED, quick=True).run(resume=True)
     assert str(err.value).startswith(f"{run} was trained on another scenario ('safety-test'; "
-                                     "differs in camera.near_far_row, description, ")  # fmt: skip
+                                     "differs in baselines.full_observer, camera.near_far_row, "
+                                     "description, ")  # fmt: skip
     assert str(err.value).endswith(
         f"resume with its own: marl-attn train {run}/scenario.json --out {run} --resume, "
         "without --set"
