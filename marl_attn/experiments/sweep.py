@@ -100,8 +100,10 @@ def run_name(label: str, params, seed: int) -> str:
 
 def parse_param(text: str) -> tuple[str, list[tuple[str, object]]]:
     """``"learner.acl.penalty=20,40"`` -> ``("learner.acl.penalty", [("20", 20), ("40", 40)])``:
-    each value as written (for run names) and parsed as a YAML scalar (for the override)."""
-    import yaml
+    each value as written (for run names) and parsed as a YAML scalar (for the override),
+    within the bounds of a scenario file."""
+    from marl_attn.scenario import ScenarioError
+    from marl_attn.scenario.yaml_lines import parse_value
 
     key, sep, values = text.partition("=")
     key = key.strip()
@@ -115,11 +117,12 @@ def parse_param(text: str) -> tuple[str, list[tuple[str, object]]]:
     parsed = []
     for token in tokens:
         try:
-            value = yaml.safe_load(token)
-        except yaml.YAMLError:
-            value = {}
+            value = parse_value(token, name=f"--param {key}")
+        except ScenarioError:
+            value = {}  # not YAML, or past the bounds: not a scalar either way
         if value is not None and not isinstance(value, (bool, int, float, str)):
-            raise ValueError(f"--param {text!r}: {token!r} is not a YAML scalar")
+            shown = token if len(token) <= 60 else token[:57] + "..."
+            raise ValueError(f"--param {key}: {shown!r} is not a YAML scalar")
         parsed.append((token, value))
     return key, parsed
 

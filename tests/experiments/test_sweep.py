@@ -314,3 +314,15 @@ def test_an_address_where_no_cluster_listens_is_one_line_and_exit_2(tmp_path):
     assert res.returncode == 2
     assert res.stderr.startswith("marl-attn sweep: no Ray cluster at 127.0.0.1:1: ")
     assert res.stderr.count("\n") == 1, res.stderr
+
+
+def test_a_param_value_that_is_no_scalar_is_one_short_line():
+    from marl_attn.experiments.sweep import parse_param
+
+    assert parse_param("learner.acl.penalty=20,40.5") == (
+        "learner.acl.penalty", [("20", 20), ("40.5", 40.5)])  # fmt: skip
+    deep = "[" * 5000 + "]" * 5000  # past the bounds of a scenario file: no RecursionError
+    for value, shown in ((deep, "'" + "[" * 57 + "...'"), ("{a: 1}", "'{a: 1}'")):
+        with pytest.raises(ValueError) as err:
+            parse_param(f"phases.phase1_episodes={value}")
+        assert str(err.value) == f"--param phases.phase1_episodes: {shown} is not a YAML scalar"
