@@ -15,6 +15,10 @@ from pathlib import Path
 
 import pytest
 
+#: [s] the most a GUI test waits for its window and its keys: PyBullet's GUI renders in
+#: software under Xvfb, many times slower while the other test worker trains beside it
+GUI_SECONDS = 180
+
 
 def need_x_tools() -> None:
     """Skip (fail in CI) without Debian's xvfb and xdotool."""

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from gui_helpers import (
+    GUI_SECONDS,
     gui_child,
     lines_reader,
     need_x_tools,
@@ -175,7 +176,7 @@ def _press_until(key: str, want: int, wid: str, env: dict, q, deadline: float):
 
 def test_keyboard_advisor_follows_keys_sent_to_the_gui():
     need_x_tools()
-    deadline = time.time() + 60
+    deadline = time.time() + GUI_SECONDS
     xvfb = child = None
     try:
         xvfb, display = start_xvfb(deadline)

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 from gui_helpers import (
+    GUI_SECONDS,
     gui_child,
     lines_reader,
     need_x_tools,
@@ -229,7 +230,7 @@ def test_keyboard_corrector_offers_the_key_held_down_and_nothing_else():
     """xdotool keydown / keyup on the GUI: a held key's action runs (``chosen_by`` advisor,
     ``corrected``); released, the fused action (fast, the full observer's) runs again."""
     need_x_tools()
-    deadline = time.time() + 60
+    deadline = time.time() + GUI_SECONDS
     xvfb = child = None
     fused = (0, "full_observer", 0)
     try:

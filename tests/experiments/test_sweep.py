@@ -304,7 +304,7 @@ def test_without_ray_the_sweep_says_how_to_install_it():
     res = _cli("import sys; sys.modules['ray'] = None; ARGV = ['sweep', 'paper']")
     assert res.returncode == 2
     assert res.stderr == (
-        "marl-attn sweep: Ray is not installed; install it with pip install 'marl-attn[ray]'\n"
+        "marl-attn sweep: Ray is not installed; install it with pip install 'marl-attn[sweep]'\n"
     )
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from gui_helpers import gui_child, need_x_tools, start_xvfb, stop, window
+from gui_helpers import GUI_SECONDS, gui_child, need_x_tools, start_xvfb, stop, window
 
 from marl_attn.advisors.correctors import ScriptedCorrector
 from marl_attn.advisors.demos import load_demo
@@ -268,7 +268,7 @@ def test_teleop_record_drives_phase_1_with_the_keys_and_writes_the_demo(tmp_path
     path = tmp_path / "drive.npz"
     rc, out, err = _keys_while_running(
         ["teleop", "paper", "--record", str(path), "--max-steps", "60", "--speed", "4"],
-        "s", deadline=time.time() + 60, cwd=tmp_path,
+        "s", deadline=time.time() + GUI_SECONDS, cwd=tmp_path,
     )  # fmt: skip
     assert rc == 0, err[-2000:]
     demo = load_demo(path)
@@ -290,7 +290,7 @@ def test_teleop_join_takes_the_held_key_as_the_correction(paused_run, tmp_path):
     run = _copy(paused_run, tmp_path / "run")
     rc, out, err = _keys_while_running(
         ["teleop", "--join", str(run), "--episodes", "1", "--speed", "4"],
-        "s", deadline=time.time() + 90, cwd=tmp_path,
+        "s", deadline=time.time() + GUI_SECONDS + 30, cwd=tmp_path,
     )  # fmt: skip
     assert rc == 0, err[-2000:]
     (line,) = [m for m in read_metrics(run) if m["phase"] == 2]
