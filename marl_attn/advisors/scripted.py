@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from marl_attn.advisors import plans as _kernels
 from marl_attn.world.epuck import BODY_RADIUS, body_velocity
 from marl_attn.world.track import Track
 
@@ -119,6 +120,9 @@ class ScriptedAdvisor:
     """
 
     name = "scripted"
+    #: True: the plan search runs compiled (:mod:`marl_attn.advisors.plans`); False: the
+    #: numpy reference path. Both choose the same action from the same costs, bit for bit.
+    compiled = True
 
     def __init__(
         self,
@@ -189,6 +193,18 @@ class ScriptedAdvisor:
         reach = self.vmax * self.dt * h
         self._behind = int(0.1 / self.track.step)
         self._ahead = int((reach + 0.2) / self.track.step)
+        # the compiled path's tables: the same numbers, laid out for its loops
+        tr, n = self.track, len(pairs)
+        self._table = np.ascontiguousarray(
+            np.stack([np.stack([t, f.astype(float), r, ln], axis=1) for t, f, r, ln in self._steps])
+        )
+        self._road = np.ascontiguousarray(np.column_stack([tr.points, tr.tangents, tr.headings]))
+        self._offsets = np.arange(-self._behind, self._ahead + 1, _STRIDE)
+        self._offsets_m = self._offsets * tr.step
+        self._out = np.empty((_kernels.ROWS, n, h))
+        self._heading_end = np.empty(n)
+        self._cost = np.empty((n, h))
+        self._total = np.empty(n)
 
     # -- acting --------------------------------------------------------------------------
     def __call__(self, truth, sensing=None) -> int:
@@ -295,6 +311,27 @@ class ScriptedAdvisor:
         All plans at once: action a for one period, then action b for the rest of the
         horizon; poses (plans, periods) by exact kinematics, projected on the road nearby.
         """
+        if not self.compiled:
+            return int(self._first[np.argmin(self._totals_numpy(truth, target, others))])
+        prm, tr, out = self.params, self.track, self._out
+        _kernels.poses(
+            float(truth.x), float(truth.y), float(truth.yaw), float(truth.arc_length),
+            self._table, self._road, tr.step, tr.length, self._offsets, self._offsets_m,
+            float(target), self._lat0, prm.change_slope, prm.lead, prm.lookahead,
+            out, self._heading_end,
+        )  # fmt: skip
+        aim = np.arctan2(out[_kernels.AIM_DY], out[_kernels.AIM_DX])  # numpy's, see plans
+        near = [(o.ahead, o.lateral, o.speed, float(o.lane == self.lane))
+                for o in others if abs(o.ahead) < 0.6]  # fmt: skip
+        return int(_kernels.totals(
+            out, aim, self._heading_end, np.array(near, dtype=float).reshape(-1, 4),
+            self._speed, self.vmax * self.dt, self.dt, self.limit, self.turn_radius,
+            prm.lateral_scale, prm.heading_scale, prm.speed_weight * 10.0,
+            TOUCH + prm.clearance, prm.follow_gap, self._cost, self._total, self._first,
+        ))  # fmt: skip
+
+    def _totals_numpy(self, truth, target: float, others: list[Other]) -> np.ndarray:
+        """Every plan's cost (plans,), in numpy: the reference for the compiled path."""
         prm = self.params
         x, y, yaw = self._rollouts(truth.x, truth.y, truth.yaw)
         progress, lat, road = self._project(x, y, truth.arc_length)
@@ -311,8 +348,7 @@ class ScriptedAdvisor:
         for o in others:
             if abs(o.ahead) < 0.6:
                 cost += self._traffic_cost(o, progress, lat, t, follow=o.lane == self.lane)
-        total = cost.sum(axis=1) + self._off_road(self._swing(lat[:, -1], yaw[:, -1] - road[:, -1]))
-        return int(self._first[np.argmin(total)])
+        return cost.sum(axis=1) + self._off_road(self._swing(lat[:, -1], yaw[:, -1] - road[:, -1]))
 
     def _off_road(self, lat: np.ndarray) -> np.ndarray:
         """Cost of the body's centre at lateral offsets ``lat``: 0 within ``limit``, then a
