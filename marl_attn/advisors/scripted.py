@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,6 +29,7 @@ TOUCH = 2 * BODY_RADIUS  # [m] centre distance of two touching E-pucks
 _COLLISION_COST = 1e5
 _OFF_ROAD_COST = 1e3
 _STRIDE = 4  # centre-line samples between those a plan's poses are projected on
+_TRAFFIC_RANGE = 0.6  # [m] arc length within which another robot adds to a plan's cost
 
 
 @dataclass(frozen=True)
@@ -77,9 +79,9 @@ class DrivingParams:
             )
 
 
-@dataclass(frozen=True)
-class Other:
-    """Another robot seen from the ego robot, in road coordinates."""
+class Other(NamedTuple):
+    """Another robot seen from the ego robot, in road coordinates (a tuple: made a few times
+    every control period, at a third of a frozen dataclass's cost)."""
 
     ahead: float  # [m] arc length from the ego robot to it, + ahead
     lateral: float  # [m] its lateral offset, + left
@@ -120,8 +122,9 @@ class ScriptedAdvisor:
     """
 
     name = "scripted"
-    #: True: the plan search runs compiled (:mod:`marl_attn.advisors.plans`); False: the
-    #: numpy reference path. Both choose the same action from the same costs, bit for bit.
+    #: True: the lane choice and the plan search run compiled (:mod:`~.lanes`,
+    #: :mod:`~.plans`); False: the Python and numpy reference path. Both make the same
+    #: choices from the same numbers, bit for bit.
     compiled = True
 
     def __init__(
@@ -193,26 +196,19 @@ class ScriptedAdvisor:
         reach = self.vmax * self.dt * h
         self._behind = int(0.1 / self.track.step)
         self._ahead = int((reach + 0.2) / self.track.step)
-        # the compiled path's tables: the same numbers, laid out for its loops
-        tr, n = self.track, len(pairs)
-        self._table = np.ascontiguousarray(
-            np.stack([np.stack([t, f.astype(float), r, ln], axis=1) for t, f, r, ln in self._steps])
-        )
-        self._road = np.ascontiguousarray(np.column_stack([tr.points, tr.tangents, tr.headings]))
-        self._offsets = np.arange(-self._behind, self._ahead + 1, _STRIDE)
-        self._offsets_m = self._offsets * tr.step
-        self._out = np.empty((_kernels.ROWS, n, h))
-        self._heading_end = np.empty(n)
-        self._cost = np.empty((n, h))
-        self._total = np.empty(n)
+        self._compiled = _kernels.Compiled(self, TOUCH, _TRAFFIC_RANGE, _STRIDE)
 
     # -- acting --------------------------------------------------------------------------
     def __call__(self, truth, sensing=None) -> int:
-        reach = self.vmax * self.params.plan_time + TOUCH
-        others = [o for o in self._others(truth) if abs(o.ahead) < reach]
-        lane, self._speed = self._choose_lane(others)
+        if not self.compiled:
+            reach = self.vmax * self.params.plan_time + TOUCH
+            others = [o for o in self._others(truth) if abs(o.ahead) < reach]
+            lane, self._speed = self._choose_lane(others)
+            self._lat0 = truth.lateral
+            return self._plan(truth, self.track.lane_offset(lane), others)
+        action, self.lane, self._speed = self._compiled(truth, self.lane)
         self._lat0 = truth.lateral
-        return self._plan(truth, self.track.lane_offset(lane), others)
+        return action
 
     def _others(self, truth) -> list[Other]:
         """The other robots relative to the ego robot."""
@@ -311,24 +307,7 @@ class ScriptedAdvisor:
         All plans at once: action a for one period, then action b for the rest of the
         horizon; poses (plans, periods) by exact kinematics, projected on the road nearby.
         """
-        if not self.compiled:
-            return int(self._first[np.argmin(self._totals_numpy(truth, target, others))])
-        prm, tr, out = self.params, self.track, self._out
-        _kernels.poses(
-            float(truth.x), float(truth.y), float(truth.yaw), float(truth.arc_length),
-            self._table, self._road, tr.step, tr.length, self._offsets, self._offsets_m,
-            float(target), self._lat0, prm.change_slope, prm.lead, prm.lookahead,
-            out, self._heading_end,
-        )  # fmt: skip
-        aim = np.arctan2(out[_kernels.AIM_DY], out[_kernels.AIM_DX])  # numpy's, see plans
-        near = [(o.ahead, o.lateral, o.speed, float(o.lane == self.lane))
-                for o in others if abs(o.ahead) < 0.6]  # fmt: skip
-        return int(_kernels.totals(
-            out, aim, self._heading_end, np.array(near, dtype=float).reshape(-1, 4),
-            self._speed, self.vmax * self.dt, self.dt, self.limit, self.turn_radius,
-            prm.lateral_scale, prm.heading_scale, prm.speed_weight * 10.0,
-            TOUCH + prm.clearance, prm.follow_gap, self._cost, self._total, self._first,
-        ))  # fmt: skip
+        return int(self._first[np.argmin(self._totals_numpy(truth, target, others))])
 
     def _totals_numpy(self, truth, target: float, others: list[Other]) -> np.ndarray:
         """Every plan's cost (plans,), in numpy: the reference for the compiled path."""
@@ -346,7 +325,7 @@ class ScriptedAdvisor:
         missed = np.abs(self._speed * t * self.dt - progress) / (self.vmax * self.dt)
         cost += prm.speed_weight * 10.0 * missed
         for o in others:
-            if abs(o.ahead) < 0.6:
+            if abs(o.ahead) < _TRAFFIC_RANGE:
                 cost += self._traffic_cost(o, progress, lat, t, follow=o.lane == self.lane)
         return cost.sum(axis=1) + self._off_road(self._swing(lat[:, -1], yaw[:, -1] - road[:, -1]))
 
