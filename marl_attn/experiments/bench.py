@@ -201,7 +201,8 @@ def bench_env(scenario: str = "paper", steps: int = 2000, repeats: int = 3) -> d
     motor actions (the advisor's of phase 1, with its noise and excursions), and World.step
     is timed replaying them, so each ratio compares the same road. The advisor's own time
     (its drive in phase 1, its labels in phases listed in ``phases.advisor_labels``) is
-    reported apart. Times are CPU time of the benchmark's thread, the minimum of ``repeats``
+    reported apart, measured in a second pass of phases 1 and 3 (the timed pass calls the
+    advisor unwrapped). Times are CPU time of the benchmark's thread, the minimum of ``repeats``
     passes. Prints a table and one JSON line; returns the numbers."""
     import marl_attn
     from marl_attn.env.task import LDES
@@ -224,21 +225,31 @@ def bench_env(scenario: str = "paper", steps: int = 2000, repeats: int = 3) -> d
             best[name] = min(best.get(name, float("inf")), seconds / n * 1e3)
 
         plan3, looks = _acl_plan(env, motor, 2)
-        for _ in range(repeats):
-            env.reset(seed=0, options={"phase": 1})
+
+        def passes(phase, plan, name):
+            # the step timed with the advisor as it is, its share in a second pass through
+            # the timing wrapper (whose two clock reads a call are not the env's cost)
+            env.advisor = timed.advisor
+            env.reset(seed=0, options={"phase": phase})
+            keep(name, _timed(env, plan), steps)
+            end = env.world.truth
+            env.advisor = timed
+            env.reset(seed=0, options={"phase": phase})
             timed.seconds = 0.0
-            keep("phase1", _timed(env, [valid] * steps), steps)
-            keep("phase1_advisor", timed.seconds, steps)
+            _timed(env, plan)
+            keep(f"{name}_advisor", timed.seconds, steps)
+            same = (end.x, end.y) == (env.world.truth.x, env.world.truth.y)
+            assert same, f"the two passes of phase {phase} drove differently"
+            return end
+
+        for _ in range(repeats):
+            passes(1, [valid] * steps, "phase1")
             keep("world", _world_seconds(world, motor), steps)
             env.reset(seed=0, options={"phase": 2})
             plan2 = [{**{a: _decision(0, 0.1) for a in env.agents}, "lde_mn": _decision(m, 0.9)}
                      for m in motor]  # fmt: skip
             keep("phase2", _timed(env, plan2), steps)
-            env.reset(seed=0, options={"phase": 3})
-            timed.seconds = 0.0
-            keep("phase3", _timed(env, plan3), steps)
-            keep("phase3_advisor", timed.seconds, steps)
-            end3 = env.world.truth
+            end3 = passes(3, plan3, "phase3")
             _world_seconds(world, motor)
             same = (end3.x, end3.y) == (world.truth.x, world.truth.y)
             assert same, "phase 3 did not follow the drive of phase 1"
