@@ -74,6 +74,7 @@ class Compiled:
             lanes.FOLLOW_GAP: prm.follow_gap, lanes.FOLLOW_TIME: prm.follow_time,
             lanes.ENTER_GAP: prm.enter_gap, lanes.SLOT_GAP: prm.slot_gap,
             lanes.CHANGE_TIME: prm.change_time, lanes.WAIT_TIME: prm.wait_time,
+            # adv.speeds: fast, left, right, medium, slow; a lane change runs at left's
             lanes.VMAX: adv.vmax, lanes.VSLOW: adv.vslow, lanes.V_CHANGE: adv.speeds[1],
             lanes.V_FAST: adv.speeds[0], lanes.V_MEDIUM: adv.speeds[3],
             lanes.V_SLOW: adv.speeds[4], lanes.DT: adv.dt, lanes.TOUCH: touch,

@@ -115,6 +115,11 @@ class ScriptedAdvisor:
     target lane's centre, reached from the present offset along a slope of at most
     ``change_slope``.
 
+    **Speed**: both run compiled (numba, :mod:`marl_attn.advisors.lanes` and
+    :mod:`marl_attn.advisors.plans`), some 0.02 to 0.03 ms a call against 0.2 to 0.3 ms for
+    the Python and numpy reference path (``compiled = False``), which makes the same choices
+    from the same numbers, bit for bit (``docs/performance-growth.md``).
+
     ``ScriptedAdvisor(track, motor_actions, control_period, **params)``: ``track`` the road
     (:class:`marl_attn.world.track.Track`), ``motor_actions`` the five (left, right) wheel
     speeds [rad/s] in the order fast, left, right, medium, slow, ``control_period`` [s] how
@@ -200,7 +205,7 @@ class ScriptedAdvisor:
 
     # -- acting --------------------------------------------------------------------------
     def __call__(self, truth, sensing=None) -> int:
-        if not self.compiled:
+        if not self.compiled:  # the reference: Python lanes, numpy plans
             reach = self.vmax * self.params.plan_time + TOUCH
             others = [o for o in self._others(truth) if abs(o.ahead) < reach]
             lane, self._speed = self._choose_lane(others)
