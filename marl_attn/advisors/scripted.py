@@ -16,9 +16,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from marl_attn.advisors import plans as _kernels
 from marl_attn.world.epuck import BODY_RADIUS, body_velocity
 from marl_attn.world.track import Track
 
@@ -27,6 +29,7 @@ TOUCH = 2 * BODY_RADIUS  # [m] centre distance of two touching E-pucks
 _COLLISION_COST = 1e5
 _OFF_ROAD_COST = 1e3
 _STRIDE = 4  # centre-line samples between those a plan's poses are projected on
+_TRAFFIC_RANGE = 0.6  # [m] arc length within which another robot adds to a plan's cost
 
 
 @dataclass(frozen=True)
@@ -76,9 +79,9 @@ class DrivingParams:
             )
 
 
-@dataclass(frozen=True)
-class Other:
-    """Another robot seen from the ego robot, in road coordinates."""
+class Other(NamedTuple):
+    """Another robot seen from the ego robot, in road coordinates (a tuple: made a few times
+    every control period, at a third of a frozen dataclass's cost)."""
 
     ahead: float  # [m] arc length from the ego robot to it, + ahead
     lateral: float  # [m] its lateral offset, + left
@@ -112,6 +115,11 @@ class ScriptedAdvisor:
     target lane's centre, reached from the present offset along a slope of at most
     ``change_slope``.
 
+    **Speed**: both run compiled (numba, :mod:`marl_attn.advisors.lanes` and
+    :mod:`marl_attn.advisors.plans`), some 0.02 to 0.03 ms a call against 0.2 to 0.3 ms for
+    the Python and numpy reference path (``compiled = False``), which makes the same choices
+    from the same numbers, bit for bit (``docs/performance-growth.md``).
+
     ``ScriptedAdvisor(track, motor_actions, control_period, **params)``: ``track`` the road
     (:class:`marl_attn.world.track.Track`), ``motor_actions`` the five (left, right) wheel
     speeds [rad/s] in the order fast, left, right, medium, slow, ``control_period`` [s] how
@@ -119,6 +127,10 @@ class ScriptedAdvisor:
     """
 
     name = "scripted"
+    #: True: the lane choice and the plan search run compiled (:mod:`~.lanes`,
+    #: :mod:`~.plans`); False: the Python and numpy reference path. Both make the same
+    #: choices from the same numbers, bit for bit.
+    compiled = True
 
     def __init__(
         self,
@@ -189,14 +201,19 @@ class ScriptedAdvisor:
         reach = self.vmax * self.dt * h
         self._behind = int(0.1 / self.track.step)
         self._ahead = int((reach + 0.2) / self.track.step)
+        self._compiled = _kernels.Compiled(self, TOUCH, _TRAFFIC_RANGE, _STRIDE)
 
     # -- acting --------------------------------------------------------------------------
     def __call__(self, truth, sensing=None) -> int:
-        reach = self.vmax * self.params.plan_time + TOUCH
-        others = [o for o in self._others(truth) if abs(o.ahead) < reach]
-        lane, self._speed = self._choose_lane(others)
+        if not self.compiled:  # the reference: Python lanes, numpy plans
+            reach = self.vmax * self.params.plan_time + TOUCH
+            others = [o for o in self._others(truth) if abs(o.ahead) < reach]
+            lane, self._speed = self._choose_lane(others)
+            self._lat0 = truth.lateral
+            return self._plan(truth, self.track.lane_offset(lane), others)
+        action, self.lane, self._speed = self._compiled(truth, self.lane)
         self._lat0 = truth.lateral
-        return self._plan(truth, self.track.lane_offset(lane), others)
+        return action
 
     def _others(self, truth) -> list[Other]:
         """The other robots relative to the ego robot."""
@@ -295,6 +312,10 @@ class ScriptedAdvisor:
         All plans at once: action a for one period, then action b for the rest of the
         horizon; poses (plans, periods) by exact kinematics, projected on the road nearby.
         """
+        return int(self._first[np.argmin(self._totals_numpy(truth, target, others))])
+
+    def _totals_numpy(self, truth, target: float, others: list[Other]) -> np.ndarray:
+        """Every plan's cost (plans,), in numpy: the reference for the compiled path."""
         prm = self.params
         x, y, yaw = self._rollouts(truth.x, truth.y, truth.yaw)
         progress, lat, road = self._project(x, y, truth.arc_length)
@@ -309,10 +330,9 @@ class ScriptedAdvisor:
         missed = np.abs(self._speed * t * self.dt - progress) / (self.vmax * self.dt)
         cost += prm.speed_weight * 10.0 * missed
         for o in others:
-            if abs(o.ahead) < 0.6:
+            if abs(o.ahead) < _TRAFFIC_RANGE:
                 cost += self._traffic_cost(o, progress, lat, t, follow=o.lane == self.lane)
-        total = cost.sum(axis=1) + self._off_road(self._swing(lat[:, -1], yaw[:, -1] - road[:, -1]))
-        return int(self._first[np.argmin(total)])
+        return cost.sum(axis=1) + self._off_road(self._swing(lat[:, -1], yaw[:, -1] - road[:, -1]))
 
     def _off_road(self, lat: np.ndarray) -> np.ndarray:
         """Cost of the body's centre at lateral offsets ``lat``: 0 within ``limit``, then a
