@@ -253,3 +253,12 @@ def run_scenario(run_dir):
         raise RunFileError(
             f"{path}: not the scenario of a run ({where}: {first['msg']}); the file is damaged"
         ) from None
+
+
+def checkpoint_state(run_dir, missing: str, error=RunFileError) -> tuple[Path, dict]:
+    """The run's newest checkpoint (recovered after a kill) and its checked ``state.json``;
+    ``error(missing)`` when there is none. Callers hold the run's lock."""
+    ck = recover_checkpoint(run_dir)
+    if ck is None:
+        raise error(missing)
+    return ck, read_state(ck / STATE)

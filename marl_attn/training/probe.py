@@ -334,18 +334,16 @@ def probe_agents(scenario, agents: dict, quick: bool = False, n: int | None = No
 def probe_run(run_dir, n: int | None = None) -> dict:
     """Probe a run's checkpoint (and its baselines' own runs): the result, also written to
     ``RUN_DIR/probe.json`` and, when the run has a report, into its summary and report.md."""
-    from marl_attn.npz_files import RunFileError
     from marl_attn.training.baselines import checkpoint_agents, load_baselines
-    from marl_attn.training.checkpoints import STATE, read_state, recover_checkpoint, run_scenario
+    from marl_attn.training.checkpoints import checkpoint_state, run_scenario
     from marl_attn.training.run_lock import RunLock
 
     run_dir = Path(run_dir)
     sc = run_scenario(run_dir)
     with RunLock(run_dir):  # it writes probe.json, summary.json and report.md
-        ck = recover_checkpoint(run_dir)
-        if ck is None:
-            raise RunFileError(f"{run_dir} has no checkpoint to probe (train it first)")
-        state = read_state(ck / STATE)
+        ck, state = checkpoint_state(
+            run_dir, f"{run_dir} has no checkpoint to probe (train it first)"
+        )
         agents = checkpoint_agents(sc, ck, state["seed"])
         own = load_baselines(sc, run_dir, state["seed"])
         if "full_observer" in own:

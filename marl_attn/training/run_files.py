@@ -9,13 +9,7 @@ from pathlib import Path
 from marl_attn.analysis.report import POLICY_NAMES, write_report
 from marl_attn.npz_files import RunFileError
 from marl_attn.training.baselines import load_baselines
-from marl_attn.training.checkpoints import (
-    STATE,
-    read_metrics,
-    read_state,
-    recover_checkpoint,
-    run_scenario,
-)
+from marl_attn.training.checkpoints import checkpoint_state, read_metrics, run_scenario
 from marl_attn.training.evaluation import evaluate
 from marl_attn.training.run_lock import RunLock
 from marl_attn.training.runner import Runner
@@ -28,10 +22,9 @@ def evaluate_run(run_dir, episodes: int | None = None) -> Path:
     if not (run_dir / "scenario.json").is_file():  # (the lock would make the directory)
         raise FileNotFoundError(f"{run_dir} is not a marl_attn run (no scenario.json)")
     with RunLock(run_dir):
-        ck = recover_checkpoint(run_dir)
-        if ck is None:
-            raise RunFileError(f"{run_dir}: no checkpoint to evaluate (not a marl-attn run?)")
-        state = read_state(ck / STATE)
+        ck, state = checkpoint_state(
+            run_dir, f"{run_dir}: no checkpoint to evaluate (not a marl-attn run?)"
+        )
         runner = Runner(run_scenario(run_dir), run_dir, seed=state["seed"], quick=state["quick"])
         try:
             runner._restore(ck)

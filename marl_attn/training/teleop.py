@@ -144,7 +144,7 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
     ``RUN_DIR/corrections-phaseP-episodeK.npz``, where the session began). ``on_ready()`` is
     called once all is checked, before the window opens. Returns a summary.
     """
-    from marl_attn.training.checkpoints import STATE, read_state, recover_checkpoint
+    from marl_attn.training.checkpoints import checkpoint_state
     from marl_attn.training.run_lock import RunLock
 
     run_dir = Path(run_dir)
@@ -154,10 +154,9 @@ def join(run_dir, episodes: int | None = None, corrector=None, record=None,
         raise TeleopError(f"{run_dir}: no checkpoint to join (not a marl-attn train run?)")
     # Held from before the window opens to the last corrections file: one writer a run.
     with RunLock(run_dir):
-        ck = recover_checkpoint(run_dir)
-        if ck is None:
-            raise TeleopError(f"{run_dir}: no checkpoint to join (not a marl-attn train run?)")
-        state = read_state(ck / STATE)
+        _, state = checkpoint_state(
+            run_dir, f"{run_dir}: no checkpoint to join (not a marl-attn train run?)", TeleopError
+        )
         if state["done"]:
             raise TeleopError(f"{run_dir}: the run has finished training; there is nothing to "
                               "join")  # fmt: skip
